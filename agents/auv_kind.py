@@ -1,8 +1,8 @@
 """The ``auv`` vehicle kind: SQUID-2 with the Section 6.4 indirect adaptive law.
 
-The plant is :class:`dynamics.marine.MarineVehicle` (true parameters: SQUID-2, l = 1, each
+The plant is :class:`refswarm.dynamics.marine.MarineVehicle` (true parameters: SQUID-2, l = 1, each
 mass/damping parameter scaled by a seeded factor within ``+-perturbation``); the controller
-(:class:`agents.control.marine_indirect.IndirectAdaptive`) knows none of them (Theta1(0) = 0,
+(:class:`refswarm.agents.control.marine_indirect.IndirectAdaptive`) knows none of them (Theta1(0) = 0,
 Theta2v(0) of (6.52) with theta22(0) = +0.1) and limits ``|tau_i|`` through the reference
 input (spec §9.6).
 
@@ -30,12 +30,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
-from agents.control.marine_indirect import IndirectAdaptive, IndirectGains
-from agents.marine_loop import MarineLoop
-from agents.vehicle_kinds import Setpoint, _take, register_kind
-from dynamics.integrate import rk4_step
-from dynamics.marine import MarineVehicle, perturbed, squid2
+from refswarm.agents.control.marine_indirect import IndirectAdaptive, IndirectGains
+from refswarm.agents.marine_loop import MarineLoop
+from refswarm.agents.vehicle_kinds import Setpoint, _take, register_kind
+from refswarm.dynamics.integrate import rk4_step
+from refswarm.dynamics.marine import MarineVehicle, perturbed, squid2
 
 AUV_DEFAULTS = dict(
     a_off=1.0,

@@ -11,8 +11,7 @@ from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
-
-from dynamics.integrate import Trajectory, simulate
+from refswarm.dynamics.integrate import Trajectory, simulate
 
 
 class Plant(Protocol):

@@ -2,7 +2,7 @@
 
 Closed-loop state (float64)::
 
-    z[0:6]   [x, y, psi, u, v, r]   the true plant (dynamics.marine)
+    z[0:6]   [x, y, psi, u, v, r]   the true plant (refswarm.dynamics.marine)
     z[6:10]  [x_r11, x_r12, x_r21, x_r22]   reference system (4.7)
     z[10:]   the controller's states (estimates, predictor, filter)
 
@@ -18,10 +18,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-
-from agents.control.marine_common import ReferenceParams
-from dynamics.integrate import Trajectory, simulate
-from dynamics.marine import MarineVehicle
+from refswarm.agents.control.marine_common import ReferenceParams
+from refswarm.dynamics.integrate import Trajectory, simulate
+from refswarm.dynamics.marine import MarineVehicle
 
 #: desired(t) -> (x_d, y_d, xdot_d, ydot_d, xddot_d, yddot_d)
 Desired = Callable[[float], tuple[float, float, float, float, float, float]]

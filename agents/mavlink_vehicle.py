@@ -2,9 +2,9 @@
 
 The composition, wired in one visible place (:class:`MavlinkQuadrotor`):
 
-- the plant and its flyable controller (:class:`agents.quadrotor_flight.FlyableQuadrotor`,
+- the plant and its flyable controller (:class:`refswarm.agents.quadrotor_flight.FlyableQuadrotor`,
   Chapter 3: controller (3.42)-(3.44) with the position outer loop and PWM limits);
-- the MAVLink endpoint (:class:`comms.mavlink.VehicleEndpoint`), which at every control step
+- the MAVLink endpoint (:class:`refswarm.comms.mavlink.VehicleEndpoint`), which at every control step
   receives the measured state and the team reference and returns the target to track;
 - a reference ``reference(t) -> Target`` (the team reference; constant or a slow circle when
   the vehicle runs alone).
@@ -22,7 +22,7 @@ Use from a vehicle process (issue 5)::
     sitl.endpoint.close()
 
 ``reference(t)`` returns the team reference of this vehicle at simulated time ``t`` as a
-:class:`comms.mavlink.Target`; ``sitl.last_target`` is what was actually tracked (the team
+:class:`refswarm.comms.mavlink.Target`; ``sitl.last_target`` is what was actually tracked (the team
 reference, or the OFFBOARD/HOLD/TAKEOFF/LAND target), for the recorder.
 """
 
@@ -36,10 +36,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
-from agents.quadrotor_flight import FlyableQuadrotor, Setpoint, flyable_configuration
-from comms.mavlink.endpoint import EndpointConfig, Target, VehicleEndpoint, VehicleState
-from dynamics.quadrotor import Quadrotor, QuadrotorParams, hover_state, perturbed
+from refswarm.agents.quadrotor_flight import FlyableQuadrotor, Setpoint, flyable_configuration
+from refswarm.comms.mavlink.endpoint import EndpointConfig, Target, VehicleEndpoint, VehicleState
+from refswarm.dynamics.quadrotor import Quadrotor, QuadrotorParams, hover_state, perturbed
 
 Reference = Callable[[float], Target]
 
@@ -226,7 +225,7 @@ def build_sitl(
 # --------------------------------------------------------------------------- team vehicles
 class TeamBridge:
     """The MAVLink side of one team vehicle of a mission (``refswarm run --mavlink`` and
-    ``--stream-setpoints``), attached to its :class:`agents.vehicle_kinds.QuadrotorMover`
+    ``--stream-setpoints``), attached to its :class:`refswarm.agents.vehicle_kinds.QuadrotorMover`
     through the mover's ``retarget`` hook, so the vehicle's own tick (Figure 10.1) is unchanged.
 
     At every controller step (200 Hz) the hook receives the team setpoint (the vehicle's
@@ -235,7 +234,7 @@ class TeamBridge:
     - with an ``endpoint``: calls ``endpoint.service(clock(), state, team)`` and returns the
       target the endpoint resolved (the team setpoint in MISSION mode, the streamed setpoint
       in OFFBOARD, the hold point in HOLD, ...), or None while disarmed (the plant rests);
-    - with a ``streamer`` (:class:`comms.setpoint_streamer.SetpointStreamer`, run on its own
+    - with a ``streamer`` (:class:`refswarm.comms.setpoint_streamer.SetpointStreamer`, run on its own
       thread at its own rate): publishes the team setpoint as the streamer's reference.
 
     ``t`` is the vehicle's simulated time since start (``time_boot_ms`` of its telemetry);

@@ -18,10 +18,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from comms.messages import Decision
-from dynamics.team_reference import ReferenceParameters
-from dynamics.trajectories import Blend, Trajectory, log_ramp, smoothstep5
+from refswarm.comms.messages import Decision
+from refswarm.dynamics.team_reference import ReferenceParameters
+from refswarm.dynamics.trajectories import Blend, Trajectory, log_ramp, smoothstep5
 
 #: A trajectory factory: (vehicle index, payload point or None) -> trajectory.
 TrajectoryFactory = Callable[[int, "np.ndarray | None"], Trajectory]

@@ -13,14 +13,13 @@ observer + estimator stays below about 40 rad/s (``h lambda < 0.4``).
 from __future__ import annotations
 
 import numpy as np
-
-from agents.control.observers.aivsde import AivsdeGains
-from agents.control.observers.prediction_observer import (
+from refswarm.agents.control.observers.aivsde import AivsdeGains
+from refswarm.agents.control.observers.prediction_observer import (
     MeasuredModel,
     ObserverDesign,
     PredictionObserver,
 )
-from dynamics.measurement import SmoothingFilter, quantise
+from refswarm.dynamics.measurement import SmoothingFilter, quantise
 
 SENSING_DEFAULTS = dict(
     position_only=0,  # 1: the controller sees quantised noisy positions + observed velocity

@@ -18,7 +18,7 @@ example in what a real vehicle needs, each change documented in :func:`flyable_c
   command to the desired one, so the reference slows down along its own direction.
   ``mode="reshape-exact"`` is spec §3.10 as written: clip ``p2*`` component-wise and invert
   exactly, ``r_s = r_s,d + H1^{-1}(p2_sat - p2*)``
-  (:func:`agents.control.saturation.reshape_reference`); it lets a weakly coupled channel
+  (:func:`refswarm.agents.control.saturation.reshape_reference`); it lets a weakly coupled channel
   (altitude) absorb a saturated roll command and produced metre-scale excursions, hence not
   the default.  When even ``u_r`` gives a command outside the box (the state-dependent part
   alone violates it, ``StepInfo.fallback``) the reference input is moved from ``u_r`` by the
@@ -42,15 +42,14 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from agents.control.position import PositionLoopGains, attitude_targets
-from agents.control.quadrotor import (
+from refswarm.agents.control.position import PositionLoopGains, attitude_targets
+from refswarm.agents.control.quadrotor import (
     QuadrotorController,
     QuadrotorControllerDesign,
     theta_star,
 )
-from agents.control.saturation import reshape_reference
-from dynamics.quadrotor import LAMBDA, N_STATES, Quadrotor, QuadrotorParams, ned_velocity
+from refswarm.agents.control.saturation import reshape_reference
+from refswarm.dynamics.quadrotor import LAMBDA, N_STATES, Quadrotor, QuadrotorParams, ned_velocity
 
 MODES = ("reshape", "reshape-exact", "clip", "none")
 
@@ -373,7 +372,7 @@ class FlyableQuadrotor:
             (self.plant.step_held(z[:N_STATES], p2, dt), z[self.i_ctrl] + dt * dxc, p2)
         )
         if not math.isfinite(float(new.sum())):  # NaN or inf anywhere (or overflow)
-            from dynamics.integrate import SimulationDiverged
+            from refswarm.dynamics.integrate import SimulationDiverged
 
             raise SimulationDiverged(t + dt, "flyable quadrotor state became non-finite")
         self.state = new

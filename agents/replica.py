@@ -23,10 +23,9 @@ from __future__ import annotations
 import bisect
 
 import numpy as np
-
-from agents.plan import MissionState, TeamPlan, apply_decision
-from comms.messages import Decision, quantised_digest
-from dynamics.team_reference import team_rhs
+from refswarm.agents.plan import MissionState, TeamPlan, apply_decision
+from refswarm.comms.messages import Decision, quantised_digest
+from refswarm.dynamics.team_reference import team_rhs
 
 NEW, DUPLICATE, PENDING, REPLAYED, STALE = "new", "duplicate", "pending", "replayed", "stale"
 

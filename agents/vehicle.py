@@ -2,14 +2,14 @@
 
 ``Vehicle`` wires together, and owns nothing else:
 
-* the **replica** (:class:`agents.replica.Replica`): every teammate's reference system;
-* the **link endpoint** with repair (:class:`comms.reliable.ReliableChannel`);
-* the **decision maker** (:class:`agents.decisions.DecisionMaker`) and local intelligence
+* the **replica** (:class:`refswarm.agents.replica.Replica`): every teammate's reference system;
+* the **link endpoint** with repair (:class:`refswarm.comms.reliable.ReliableChannel`);
+* the **decision maker** (:class:`refswarm.agents.decisions.DecisionMaker`) and local intelligence
   (sensing targets within a radius of the *actual* position; an investigator noticing it has
   reached its target);
 * the **tracked setpoint** ``S_i = X_i + c`` with the private correction ``c`` of spec §4.3
   rule 4, so a replay never makes the setpoint jump;
-* the **mover** (plant + motion controller, :mod:`agents.vehicle_kinds`).
+* the **mover** (plant + motion controller, :mod:`refswarm.agents.vehicle_kinds`).
 
 One call of :meth:`Vehicle.tick` at tick ``k`` does, in this order: receive (decisions into
 the replica, rewinding if late; reports into the decision maker), sense, decide and send,
@@ -22,17 +22,15 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from scipy.linalg import expm
-
-from agents.decisions import (
+from refswarm.agents.decisions import (
     DecisionMaker,
     LocalEvent,
     investigation_issuer,
     investigators,
 )
-from agents.replica import REPLAYED, Replica
-from agents.vehicle_kinds import Mover, Setpoint
-from comms.messages import (
+from refswarm.agents.replica import REPLAYED, Replica
+from refswarm.agents.vehicle_kinds import Mover, Setpoint
+from refswarm.comms.messages import (
     EVENT_TARGET_DETECTED,
     EVENT_TARGET_REACHED,
     EVENT_VEHICLE_LOST,
@@ -40,7 +38,8 @@ from comms.messages import (
     Decision,
     Report,
 )
-from comms.reliable import ReliableChannel
+from refswarm.comms.reliable import ReliableChannel
+from scipy.linalg import expm
 
 
 @dataclass(frozen=True)

@@ -6,12 +6,12 @@ jerk) at the start of the tick and the one at its end, and advances its plant by
 ``dt_ref`` (in ``substeps`` fixed RK4 steps).
 
 * ``ideal``: actual = setpoint (the dissertation's Chapter 10 assumption of perfect tracking).
-* ``pointmass``: :class:`dynamics.pointmass.PointMass` with uncertain mass and drag driven by
-  the Theorem 2.4.1 :class:`agents.control.compensator.AdaptiveCompensator` (amplitude and
+* ``pointmass``: :class:`refswarm.dynamics.pointmass.PointMass` with uncertain mass and drag driven by
+  the Theorem 2.4.1 :class:`refswarm.agents.control.compensator.AdaptiveCompensator` (amplitude and
   rate-limited thrust), whose reference model is made to follow the vehicle's own team
   reference by exact inversion (spec ch2 §3.6).
 
-* ``quadrotor``: the Chapter 3 flyable quadrotor (:mod:`agents.quadrotor_flight`: the
+* ``quadrotor``: the Chapter 3 flyable quadrotor (:mod:`refswarm.agents.quadrotor_flight`: the
   Theorem 3.3.1 attitude/altitude controller under PWM^2 amplitude and rate limits, with the
   position outer loop) tracking its team reference's position, velocity and acceleration.
 
@@ -26,19 +26,18 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-
-from agents.control.compensator import (
+from refswarm.agents.control.compensator import (
     AdaptiveCompensator,
     CompensatorDesign,
     CompensatorInitial,
     CompensatorLimits,
 )
-from agents.control.design import ReferenceModel, desired_reference_input
-from agents.control.position import PositionLoopGains
-from agents.position_sensing import SENSING_DEFAULTS, PositionSensor, velocity_observer
-from agents.quadrotor_flight import FlyableQuadrotor, PwmLimits, flyable_configuration
-from agents.quadrotor_flight import Setpoint as FlightSetpoint
-from dynamics.pointmass import (
+from refswarm.agents.control.design import ReferenceModel, desired_reference_input
+from refswarm.agents.control.position import PositionLoopGains
+from refswarm.agents.position_sensing import SENSING_DEFAULTS, PositionSensor, velocity_observer
+from refswarm.agents.quadrotor_flight import FlyableQuadrotor, PwmLimits, flyable_configuration
+from refswarm.agents.quadrotor_flight import Setpoint as FlightSetpoint
+from refswarm.dynamics.pointmass import (
     V_SCALE,
     PointMass,
     pointmass_regressor,
@@ -146,7 +145,7 @@ POINTMASS_DEFAULTS = dict(
     k_lambda=1.0,
     substeps=1,
     anchor_radius=5.0,  # m: re-centre the controller's frame (see PointMassMover)
-    **SENSING_DEFAULTS,  # position-only sensing (agents.position_sensing), off by default
+    **SENSING_DEFAULTS,  # position-only sensing (refswarm.agents.position_sensing), off by default
 )
 
 
@@ -376,7 +375,7 @@ class QuadrotorMover:
     ``control()`` is the thrust force in the team frame, N.
 
     ``retarget`` (None by default) is a hook for a vehicle that is also commanded from outside
-    (the MAVLink bridge, :mod:`agents.mavlink_vehicle`): called at every controller step with
+    (the MAVLink bridge, :mod:`refswarm.agents.mavlink_vehicle`): called at every controller step with
     the team setpoint in NED, it returns the setpoint to fly instead, or None to leave the
     plant unadvanced for that step (motors off: disarmed on the ground).
     """
@@ -384,7 +383,7 @@ class QuadrotorMover:
     retarget: Callable[[FlightSetpoint], FlightSetpoint | None] | None = None
 
     def __init__(self, dim: int, p0: np.ndarray, v0: np.ndarray, options: dict) -> None:
-        from dynamics.quadrotor import Quadrotor, QuadrotorParams, hover_state, perturbed
+        from refswarm.dynamics.quadrotor import Quadrotor, QuadrotorParams, hover_state, perturbed
 
         o = _take(options, QUADROTOR_DEFAULTS, "quadrotor")
         self.dim = dim
@@ -441,7 +440,7 @@ class QuadrotorMover:
         return float(-self.vehicle.x[2])
 
     def control(self) -> np.ndarray:
-        from dynamics.quadrotor import J1
+        from refswarm.dynamics.quadrotor import J1
 
         x = self.vehicle.x
         force = -x[12] * J1(x[3:6])[:, 2]  # thrust f_z along -z_b, in NED

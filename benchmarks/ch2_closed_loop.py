@@ -47,7 +47,7 @@ from scipy.integrate import solve_ivp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from missions.reproduce.ch2_setups import spacecraft  # noqa: E402
+from refswarm.missions.reproduce.ch2_setups import spacecraft  # noqa: E402
 
 T_FINAL = 20.0
 

@@ -11,7 +11,7 @@ Usage (from the repository root; one simulation process at a time)::
     OPENBLAS_NUM_THREADS=1 python benchmarks/ch2_open_reproductions.py --search   # + screens
 
 The default mode re-runs the finalists through the real closed loop
-(``missions.reproduce.ch2_setups``, RK4, h = 1e-3) and prints their table.  ``--search``
+(``refswarm.missions.reproduce.ch2_setups``, RK4, h = 1e-3) and prints their table.  ``--search``
 first re-runs every screening stage with the batched copy of the loop in ``ch2_batch.py``
 (h = 2e-3, seeded), writes every configuration and its outcome to
 ``benchmarks/results/ch2_open_search.csv`` and prints a per-stage summary.  The findings are
@@ -34,9 +34,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from agents.control.compensator import AdaptiveCompensator, CompensatorInitial  # noqa: E402
-from dynamics.spacecraft import Spacecraft  # noqa: E402
-from missions.reproduce import ch2_setups as S  # noqa: E402
+from refswarm.agents.control.compensator import AdaptiveCompensator, CompensatorInitial  # noqa: E402
+from refswarm.dynamics.spacecraft import Spacecraft  # noqa: E402
+from refswarm.missions.reproduce import ch2_setups as S  # noqa: E402
 
 W = np.pi / 5.0  # z_d = sin(W t)
 RESULTS = Path(__file__).resolve().parent / "results"

@@ -19,10 +19,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
-
-import agents.auv_kind  # noqa: E402,F401
-from agents.vehicle_kinds import Setpoint, make_mover  # noqa: E402
-from missions.reproduce.ch5_6 import indirect_loop  # noqa: E402
+import refswarm.agents.auv_kind  # noqa: E402,F401
+from refswarm.agents.vehicle_kinds import Setpoint, make_mover  # noqa: E402
+from refswarm.missions.reproduce.ch5_6 import indirect_loop  # noqa: E402
 
 
 def _wave(t):
@@ -52,7 +51,7 @@ def main() -> None:
     print(f"auv mover alone (10 ms tick, 60 s): {el:6.2f} s wall, {60.0 / el:6.1f}x real time")
     if "--skip-mission" in sys.argv:
         return
-    from missions.rundir import run_mission
+    from refswarm.missions.rundir import run_mission
 
     print("auv-target-detection: running ...", flush=True)
     import tempfile

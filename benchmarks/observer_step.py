@@ -17,8 +17,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from agents.vehicle_kinds import Setpoint, make_mover  # noqa: E402
-from missions.reproduce import ch7_9_setups as S  # noqa: E402
+from refswarm.agents.vehicle_kinds import Setpoint, make_mover  # noqa: E402
+from refswarm.missions.reproduce import ch7_9_setups as S  # noqa: E402
 
 
 def per_call(fn, n: int) -> float:
@@ -58,10 +58,10 @@ def main() -> None:
         print(f"  {label:44s} {us:8.1f}   (real-time factor of one vehicle {1e4 / us:7.1f})")
 
     if a.mission:
-        from missions.build import Overrides, build
-        from missions.loader import load
-        from missions.rundir import LIBRARY
-        from missions.runner import run
+        from refswarm.missions.build import Overrides, build
+        from refswarm.missions.loader import load
+        from refswarm.missions.rundir import LIBRARY
+        from refswarm.missions.runner import run
 
         for name in ("target-detection-pointmass", "target-detection-position-only"):
             path = LIBRARY / f"{name}.yaml"

@@ -38,11 +38,10 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
-
-from agents.quadrotor_flight import FlyableQuadrotor, flyable_configuration  # noqa: E402
-from dynamics.integrate import rk4_step  # noqa: E402
-from dynamics.quadrotor import Quadrotor, QuadrotorParams, hover_state, perturbed  # noqa: E402
-from missions.reproduce.ch3 import circle_setpoint, run_circle  # noqa: E402
+from refswarm.agents.quadrotor_flight import FlyableQuadrotor, flyable_configuration  # noqa: E402
+from refswarm.dynamics.integrate import rk4_step  # noqa: E402
+from refswarm.dynamics.quadrotor import Quadrotor, QuadrotorParams, hover_state, perturbed  # noqa: E402
+from refswarm.missions.reproduce.ch3 import circle_setpoint, run_circle  # noqa: E402
 
 
 def _vehicle(dt: float) -> FlyableQuadrotor:

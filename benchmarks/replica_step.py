@@ -32,10 +32,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from agents.plan import Action, TaskDef, TeamPlan  # noqa: E402
-from agents.replica import Replica  # noqa: E402
-from dynamics.team_reference import ReferenceParameters, collision_force_loop  # noqa: E402
-from dynamics.trajectories import Sinusoid  # noqa: E402
+from refswarm.agents.plan import Action, TaskDef, TeamPlan  # noqa: E402
+from refswarm.agents.replica import Replica  # noqa: E402
+from refswarm.dynamics.team_reference import ReferenceParameters, collision_force_loop  # noqa: E402
+from refswarm.dynamics.trajectories import Sinusoid  # noqa: E402
 
 
 def make_plan(n: int) -> TeamPlan:
@@ -132,10 +132,10 @@ def main() -> None:
         )
     if args.no_missions:
         return
-    from missions.build import build
-    from missions.loader import load
-    from missions.rundir import bundled
-    from missions.runner import run
+    from refswarm.missions.build import build
+    from refswarm.missions.loader import load
+    from refswarm.missions.rundir import bundled
+    from refswarm.missions.runner import run
 
     print("\nbundled missions (in-process, every vehicle integrates the whole team)")
     print(f"{'mission':34s} {'sim s':>6} {'wall s':>7} {'x real time':>12}")

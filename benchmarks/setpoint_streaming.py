@@ -2,11 +2,11 @@
 
 Two processes on loopback:
 
-- the *vehicles*: 16 :class:`comms.mavlink.VehicleEndpoint` (the real endpoint code, system ids
+- the *vehicles*: 16 :class:`refswarm.comms.mavlink.VehicleEndpoint` (the real endpoint code, system ids
   1..16, each on its own UDP port) serviced every 5 ms as a vehicle loop would, with a fixed
   hovering state; each records the kernel arrival time (``SO_TIMESTAMP``) of every accepted
   setpoint;
-- the *streamer*: one :class:`comms.setpoint_streamer.SetpointStreamer` with 16 links
+- the *streamer*: one :class:`refswarm.comms.setpoint_streamer.SetpointStreamer` with 16 links
   (``udpout``), the PX4 activation sequence included (stream > 1 s, DO_SET_MODE OFFBOARD, arm,
   checked ACKs), at the requested rate.
 
@@ -37,14 +37,13 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
-
-from comms.mavlink.endpoint import (  # noqa: E402
+from refswarm.comms.mavlink.endpoint import (  # noqa: E402
     EndpointConfig,
     Target,
     VehicleEndpoint,
     VehicleState,
 )
-from comms.setpoint_streamer import SetpointLink, SetpointStreamer  # noqa: E402
+from refswarm.comms.setpoint_streamer import SetpointLink, SetpointStreamer  # noqa: E402
 
 
 def vehicles(n: int, seconds: float) -> None:

@@ -34,9 +34,9 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from missions.build import Overrides  # noqa: E402
-from missions.launcher import LaunchOptions, run_processes  # noqa: E402
-from missions.rundir import LIBRARY  # noqa: E402
+from refswarm.missions.build import Overrides  # noqa: E402
+from refswarm.missions.launcher import LaunchOptions, run_processes  # noqa: E402
+from refswarm.missions.rundir import LIBRARY  # noqa: E402
 
 
 # ----------------------------------------------------------------------------- overhead
@@ -91,8 +91,8 @@ class CountingProxy:
 
 
 def zenoh_overhead(n: int = 2000) -> dict:
-    from comms.zenoh_session import EmbeddedRouter, ZenohBus
-    from comms.zenoh_transport import FRAME_BYTES
+    from refswarm.comms.zenoh_session import EmbeddedRouter, ZenohBus
+    from refswarm.comms.zenoh_transport import FRAME_BYTES
 
     out = {}
     with EmbeddedRouter() as router:
@@ -172,9 +172,9 @@ def generated_team(n: int, kind: str, duration: float, decision_every: float | N
 
 
 def inproc(path: Path) -> float:
-    from missions.build import build
-    from missions.loader import load
-    from missions.runner import run
+    from refswarm.missions.build import build
+    from refswarm.missions.loader import load
+    from refswarm.missions.runner import run
 
     mission, lines, _ = load(path)
     return run(build(mission, lines, str(path), Overrides())).wall_s
@@ -215,7 +215,7 @@ def lockstep(tmp: Path, quick: bool) -> None:
         p.write_text(yaml.safe_dump(generated_team(n, "pointmass", 20.0, None)))
         cases.append((f"generated {n} point-mass", p))
     print("\n== lockstep, wall time and real-time factor (clock loop; with start-up)")
-    from missions.loader import load
+    from refswarm.missions.loader import load
 
     for label, path in cases:
         dur = load(path)[0].duration_s
@@ -231,7 +231,7 @@ def lockstep(tmp: Path, quick: bool) -> None:
 RAW_CHILD = """
 import struct, sys, threading, time
 import numpy as np
-from comms.zenoh_session import ZenohBus
+from refswarm.comms.zenoh_session import ZenohBus
 lat, done = [], threading.Event()
 with ZenohBus("lat", connect=[sys.argv[1]]) as b:
     def cb(s):
@@ -253,7 +253,7 @@ def raw_latency(n: int = 500) -> tuple[int, float, float]:
     import struct
     import subprocess
 
-    from comms.zenoh_session import EmbeddedRouter, ZenohBus
+    from refswarm.comms.zenoh_session import EmbeddedRouter, ZenohBus
 
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     with EmbeddedRouter() as r, ZenohBus("lat", connect=[r.endpoint]) as b:

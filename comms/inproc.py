@@ -1,7 +1,7 @@
 """In-process transport: every vehicle in one process, the link model at each receiver.
 
 Messages published at tick ``k`` are queued at every other live endpoint with the arrival tick
-drawn by :class:`comms.link.LinkModel` for that directed link (or dropped).  Presence changes
+drawn by :class:`refswarm.comms.link.LinkModel` for that directed link (or dropped).  Presence changes
 (a vehicle closes its endpoint) reach the others after the link's base delay, as a liveliness
 token would.  ``inject`` lets a test play an outsider that is not a team member (forged or
 malformed traffic); injected bytes are not team traffic and are not counted.
@@ -12,8 +12,8 @@ from __future__ import annotations
 import heapq
 import math
 
-from comms.link import LinkModel
-from comms.transport import Presence, TrafficStats, pop_due
+from refswarm.comms.link import LinkModel
+from refswarm.comms.transport import Presence, TrafficStats, pop_due
 
 
 class InProcEndpoint:

@@ -7,7 +7,7 @@ divergence flag.  A receiver acknowledges the first copy at once and a duplicate
 last acknowledgement of that message is at least ``reack_s`` old (its ack may have been
 lost), so a long delay does not multiply acks.  Duplicates are harmless to the replica (the
 log deduplicates on (issuer, sequence)); every copy and every ack is team traffic and is
-counted by the transport.  The layer sits on any :class:`comms.transport.Endpoint`, so the
+counted by the transport.  The layer sits on any :class:`refswarm.comms.transport.Endpoint`, so the
 Zenoh transport reuses it unchanged.
 """
 
@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from comms.messages import (
+from refswarm.comms.messages import (
     KIND_DECISION,
     KIND_REPORT,
     Ack,
@@ -27,7 +27,7 @@ from comms.messages import (
     MessageError,
     Report,
 )
-from comms.transport import Endpoint, Presence
+from refswarm.comms.transport import Endpoint, Presence
 
 
 @dataclass

@@ -30,8 +30,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from comms.mavlink.endpoint import Target
-from comms.mavlink.protocol import (
+from refswarm.comms.mavlink.endpoint import Target
+from refswarm.comms.mavlink.protocol import (
     ARDUCOPTER_GUIDED,
     MASK_POSITION_VELOCITY_ACCELERATION_YAW,
     PX4_MAIN_OFFBOARD,

@@ -1,4 +1,4 @@
-"""The team link over Eclipse Zenoh: the :class:`comms.transport.Endpoint` of a vehicle process.
+"""The team link over Eclipse Zenoh: the :class:`refswarm.comms.transport.Endpoint` of a vehicle process.
 
 A vehicle publishes its team messages on ``refswarm/<run>/team/<id>`` and subscribes to
 ``team/**``.  The bytes handed to Zenoh are the message itself (``comm_bytes``, exactly what the
@@ -10,7 +10,7 @@ in-process transport counts) and an authenticated *frame* in the Zenoh attachmen
 to 8 bytes) over frame and message with a key derived from the run's secret key.  The frame is
 what makes the receiving end work like the in-process one:
 
-* the link impairment (:class:`comms.link.LinkModel`: delay, jitter, Bernoulli or
+* the link impairment (:class:`refswarm.comms.link.LinkModel`: delay, jitter, Bernoulli or
   Gilbert-Elliott loss, per directed link, seeded) is drawn at the receiver, in the sender's
   publication order, from the *send tick*: arrival tick ``= send + max(1, ceil(delay/dt))``,
   or dropped.  The draws on link ``(a, b)`` are the same as in-process because both count
@@ -26,7 +26,7 @@ what makes the receiving end work like the in-process one:
 * a frame that does not parse (``rejected_malformed``), whose tag or sender is wrong
   (``rejected_forged``) or whose counter is not new (``rejected_replayed``: a recorded sample
   sent again) is dropped before the link model and counted.  The message's own tag
-  (:class:`comms.messages.Codec`) is checked again by the repair layer.
+  (:class:`refswarm.comms.messages.Codec`) is checked again by the repair layer.
 
 The send time is for the latency figures only (meaningful on one machine).
 """
@@ -42,9 +42,9 @@ import threading
 import time
 from dataclasses import dataclass, field
 
-from comms.link import LinkModel
-from comms.transport import Presence, TrafficStats, pop_due
-from comms.zenoh_session import ZenohBus
+from refswarm.comms.link import LinkModel
+from refswarm.comms.transport import Presence, TrafficStats, pop_due
+from refswarm.comms.zenoh_session import ZenohBus
 
 FRAME = struct.Struct("<BIId")
 FRAME_TAG_BYTES = 8
@@ -271,7 +271,7 @@ class ZenohEndpoint:
 
 
 class ZenohTransport:
-    """What :func:`missions.build.build` needs: ``open_endpoint`` and ``stats``."""
+    """What :func:`refswarm.missions.build.build` needs: ``open_endpoint`` and ``stats``."""
 
     def __init__(self, bus: ZenohBus, key: bytes, *, realtime: bool = False) -> None:
         self.bus = bus

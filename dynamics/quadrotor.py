@@ -235,7 +235,7 @@ class Quadrotor:
     def step_held(self, x: np.ndarray, p2: np.ndarray, h: float) -> np.ndarray:
         """One RK4 step of size ``h`` with the command ``p2`` held (zero-order hold).
 
-        Same arithmetic as :meth:`derivative` in :func:`dynamics.integrate.rk4_step`, written
+        Same arithmetic as :meth:`derivative` in :func:`refswarm.dynamics.integrate.rk4_step`, written
         on Python floats (the input term ``T^-1 gm^2 B_mix Lambda^-1 p2`` is formed once):
         about 4x faster than four calls of :meth:`derivative` for this 16-state model.
         """

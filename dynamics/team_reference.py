@@ -63,7 +63,7 @@ def _pairs(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
 
 def _condensed_mask(pair_mask: np.ndarray, ti: np.ndarray, tj: np.ndarray) -> np.ndarray:
     """``pair_mask[ti, tj]``, cached for the last mask object seen (masks are rebuilt, never
-    modified in place, when the active set changes: :class:`agents.plan.MissionState`)."""
+    modified in place, when the active set changes: :class:`refswarm.agents.plan.MissionState`)."""
     if _MASK_CACHE[0] is pair_mask and _MASK_CACHE[1].shape == ti.shape:
         return _MASK_CACHE[1]
     cm = pair_mask[ti, tj]

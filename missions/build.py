@@ -2,7 +2,7 @@
 
 Semantic checks that the schema cannot express (unknown trajectory or group names, vehicle ids
 that do not exist, a first task that leaves a vehicle without a trajectory, ...) raise
-:class:`missions.loader.MissionError` naming the file, line and field.
+:class:`refswarm.missions.loader.MissionError` naming the file, line and field.
 """
 
 from __future__ import annotations
@@ -11,19 +11,18 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-
-import agents.auv_kind  # noqa: F401  (registers the "auv" vehicle kind)
-from agents.decisions import EVENTS, DecisionMaker, EventRule, TimedRule
-from agents.plan import Action, TaskDef, TeamPlan
-from agents.replica import Replica
-from agents.vehicle import Target, Vehicle
-from agents.vehicle_kinds import POINTMASS_DEFAULTS, VEHICLE_KINDS, make_mover
-from comms.inproc import InProcTransport
-from comms.link import LinkModel, LinkParameters, LossModel
-from comms.messages import Codec, run_key, run_tag
-from comms.reliable import ReliableChannel
-from dynamics.team_reference import ReferenceParameters
-from dynamics.trajectories import (
+import refswarm.agents.auv_kind  # noqa: F401  (registers the "auv" vehicle kind)
+from refswarm.agents.decisions import EVENTS, DecisionMaker, EventRule, TimedRule
+from refswarm.agents.plan import Action, TaskDef, TeamPlan
+from refswarm.agents.replica import Replica
+from refswarm.agents.vehicle import Target, Vehicle
+from refswarm.agents.vehicle_kinds import POINTMASS_DEFAULTS, VEHICLE_KINDS, make_mover
+from refswarm.comms.inproc import InProcTransport
+from refswarm.comms.link import LinkModel, LinkParameters, LossModel
+from refswarm.comms.messages import Codec, run_key, run_tag
+from refswarm.comms.reliable import ReliableChannel
+from refswarm.dynamics.team_reference import ReferenceParameters
+from refswarm.dynamics.trajectories import (
     Circle,
     Hold,
     LawnMower,
@@ -33,8 +32,8 @@ from dynamics.trajectories import (
     Trajectory,
     Waypoints,
 )
-from missions.loader import MissionError, error_at
-from missions.schema import LossSpec, Mission, TrajectorySpec
+from refswarm.missions.loader import MissionError, error_at
+from refswarm.missions.schema import LossSpec, Mission, TrajectorySpec
 
 
 @dataclass(frozen=True)

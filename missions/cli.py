@@ -16,7 +16,7 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from missions.reproduce.registry import examples, reproduce
+    from refswarm.missions.reproduce.registry import examples, reproduce
 
     table = examples()
     if args.list or not args.name:
@@ -39,9 +39,9 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from missions.build import Overrides
-    from missions.loader import MissionError
-    from missions.rundir import resolve, run_mission
+    from refswarm.missions.build import Overrides
+    from refswarm.missions.loader import MissionError
+    from refswarm.missions.rundir import resolve, run_mission
 
     mavlink = args.mavlink or args.stream_setpoints
     if args.transport == "inproc" and mavlink:
@@ -80,8 +80,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     path = resolve(args.mission)
     launch = None
     if args.transport == "zenoh":
-        from missions.launcher import LaunchOptions
-        from missions.vehicle_process import KEY_ENV
+        from refswarm.missions.launcher import LaunchOptions
+        from refswarm.missions.vehicle_process import KEY_ENV
 
         if external and not os.environ.get(KEY_ENV):
             print(
@@ -98,8 +98,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             run_id=args.run_id,
         )
         if mavlink:
-            from missions.loader import load
-            from missions.mavlink_run import vehicle_arguments
+            from refswarm.missions.loader import load
+            from refswarm.missions.mavlink_run import vehicle_arguments
 
             try:
                 mission = load(path)[0]
@@ -139,15 +139,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _launch_error():
-    from missions.launcher import LaunchError
+    from refswarm.missions.launcher import LaunchError
 
     return LaunchError
 
 
 def _run_with_progress(path, out, ov, transport="inproc", launch=None):
+    from refswarm.missions.rundir import run_mission
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-    from missions.rundir import run_mission
 
     with Progress(
         TextColumn("[bold]{task.description}"),
@@ -167,7 +166,7 @@ def _run_with_progress(path, out, ov, transport="inproc", launch=None):
                 f"  {info['published']} team messages",
             )
 
-        from missions.loader import load
+        from refswarm.missions.loader import load
 
         dt = [load(path)[0].dt_ref]
 
@@ -189,15 +188,15 @@ def _run_with_progress(path, out, ov, transport="inproc", launch=None):
 
 
 def _cmd_vehicle(args: argparse.Namespace) -> int:
-    from missions.vehicle_process import run_vehicle
+    from refswarm.missions.vehicle_process import run_vehicle
 
     return run_vehicle(args)
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from missions.build import build
-    from missions.loader import MissionError, load
-    from missions.rundir import resolve
+    from refswarm.missions.build import build
+    from refswarm.missions.loader import MissionError, load
+    from refswarm.missions.rundir import resolve
 
     path = resolve(args.mission)
     try:
@@ -215,8 +214,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 
 def _check_criteria(mission, lines, source) -> None:
-    from missions.loader import error_at
-    from missions.scoring import EXTRA_KEYS, METRIC_KEYS, parse_criterion
+    from refswarm.missions.loader import error_at
+    from refswarm.missions.scoring import EXTRA_KEYS, METRIC_KEYS, parse_criterion
 
     for name, text in mission.criteria.items():
         if name not in METRIC_KEYS and name not in EXTRA_KEYS:
@@ -228,8 +227,8 @@ def _check_criteria(mission, lines, source) -> None:
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
-    from missions.loader import MissionError, load
-    from missions.rundir import bundled
+    from refswarm.missions.loader import MissionError, load
+    from refswarm.missions.rundir import bundled
 
     for p in bundled():
         try:
@@ -243,7 +242,7 @@ def _cmd_list(args: argparse.Namespace) -> int:
 def _cmd_schema(args: argparse.Namespace) -> int:
     import json
 
-    from missions.schema import json_schema
+    from refswarm.missions.schema import json_schema
 
     print(json.dumps(json_schema(), indent=2))
     return EXIT_OK
@@ -275,7 +274,7 @@ def _host_port(text: str, what: str) -> tuple[str, int]:
 
 
 def _key(args: argparse.Namespace) -> bytes | None:
-    from comms.mavlink.protocol import signing_key
+    from refswarm.comms.mavlink.protocol import signing_key
 
     if not args.mavlink_key:
         return None
@@ -288,14 +287,14 @@ def _key(args: argparse.Namespace) -> bytes | None:
 def _cmd_sitl(args: argparse.Namespace) -> int:
     import json
 
-    from agents.mavlink_vehicle import (
+    from refswarm.agents.mavlink_vehicle import (
         StopFlag,
         build_sitl,
         circle_reference,
         constant_reference,
         run_realtime,
     )
-    from comms.mavlink.endpoint import EndpointConfig
+    from refswarm.comms.mavlink.endpoint import EndpointConfig
 
     i = args.id
     if not 1 <= i <= 250:
@@ -362,9 +361,9 @@ def _cmd_sitl(args: argparse.Namespace) -> int:
 
 
 def _cmd_stream(args: argparse.Namespace) -> int:
-    from comms.mavlink.endpoint import Target
-    from comms.mavlink.protocol import expand_url
-    from comms.setpoint_streamer import SetpointLink, SetpointStreamer
+    from refswarm.comms.mavlink.endpoint import Target
+    from refswarm.comms.mavlink.protocol import expand_url
+    from refswarm.comms.setpoint_streamer import SetpointLink, SetpointStreamer
 
     ids = list(range(1, args.vehicles + 1)) if args.ids is None else args.ids
     pos = _floats(args.setpoint, 4, "--setpoint")
@@ -386,7 +385,7 @@ def _cmd_stream(args: argparse.Namespace) -> int:
         for link in links:
             link.close()
         raise BadInput(str(exc)) from None
-    from agents.mavlink_vehicle import StopFlag
+    from refswarm.agents.mavlink_vehicle import StopFlag
 
     stop = StopFlag()
     try:
@@ -408,7 +407,7 @@ def _cmd_stream(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from missions.mavlink_run import add_run_arguments, add_vehicle_arguments
+    from refswarm.missions.mavlink_run import add_run_arguments, add_vehicle_arguments
 
     parser = argparse.ArgumentParser(
         prog="refswarm",

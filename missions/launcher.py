@@ -22,7 +22,7 @@ lease, about 1 s) or whose process exits is declared lost at the batch's tick; t
 waiting for it, the next ``clock`` tells the others (a presence change, as in-process), and
 its process is killed.  A scheduled failure (mission ``failures``) is reported by the vehicle
 itself in its ack.  The ground truth on ``truth/<id>`` feeds the same monitor and recorder as
-the in-process runner (:func:`missions.runner.observe` / :func:`missions.runner.record`), and
+the in-process runner (:func:`refswarm.missions.runner.observe` / :func:`refswarm.missions.runner.record`), and
 the vehicles' final summaries the same scoring.
 """
 
@@ -42,21 +42,19 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
-
-from comms.transport import TrafficStats
-from missions.build import Overrides, build
-from missions.loader import load
-from missions.records import VehicleRecord
-from missions.runner import Monitor, Recorder, RunResult, observe, record, tail_start
-from missions.vehicle_process import KEY_ENV, team_key
-from missions.wire import WireError, pack, unpack, wire_key
+from refswarm.comms.transport import TrafficStats
+from refswarm.missions.build import Overrides, build
+from refswarm.missions.loader import load
+from refswarm.missions.records import VehicleRecord
+from refswarm.missions.runner import Monitor, Recorder, RunResult, observe, record, tail_start
+from refswarm.missions.vehicle_process import KEY_ENV, team_key
+from refswarm.missions.wire import WireError, pack, unpack, wire_key
 
 MAX_BATCH_S = 0.5
 #: Speculative batch (ticks) when the shortest link delay is shorter: run it with the sends
 #: held back, commit if nothing sent is due inside it, else roll back and re-run.
 SPECULATIVE_BATCH = 50
 REALTIME_BATCH_S = 0.02
-ROOT = Path(__file__).resolve().parent.parent
 
 
 class LaunchError(RuntimeError):
@@ -93,8 +91,13 @@ def batch_ticks(links, ids, dt: float, realtime: bool) -> int:
 def vehicle_command(
     python: str, mission: str, vid: int, connect: str, run_id: str, ov: Overrides, realtime: bool
 ) -> list[str]:
-    """The ``refswarm vehicle`` command line of vehicle ``vid``."""
-    cmd = [python, "-m", "missions.cli", "vehicle", str(mission), "--id", str(vid)]
+    """The ``refswarm vehicle`` command line of vehicle ``vid``.
+
+    The ``refswarm`` script installed beside ``python`` when there is one (so ``ps`` shows
+    ``refswarm vehicle ...``), else ``python -m refswarm``."""
+    script = Path(python).parent / "refswarm"
+    head = [str(script)] if os.access(script, os.X_OK) else [python, "-m", "refswarm"]
+    cmd = [*head, "vehicle", str(mission), "--id", str(vid)]
     cmd += ["--connect", connect, "--run-id", run_id]
     for flag, val in (
         ("--seed", ov.seed),
@@ -160,13 +163,13 @@ def run_processes(
 ) -> tuple[RunResult, dict]:
     """Run a mission with one process per vehicle over Zenoh.
 
-    Returns the :class:`RunResult` (with :class:`missions.records.VehicleRecord` vehicles)
+    Returns the :class:`RunResult` (with :class:`refswarm.missions.records.VehicleRecord` vehicles)
     and transport figures for ``score.json``.  ``progress(k, n_ticks, wall_s, info)`` is
     called after each batch; ``on_started(team)`` once every vehicle is ready (tests use it
     to inject faults).  A SIGINT/SIGTERM ends the run early: the result holds what was
     recorded, ``transport["interrupted"]`` is True, and every process started is gone.
     """
-    from comms.zenoh_session import EmbeddedRouter, ZenohBus
+    from refswarm.comms.zenoh_session import EmbeddedRouter, ZenohBus
 
     ov = ov or Overrides()
     opts = opts or LaunchOptions()
@@ -238,9 +241,6 @@ def run_processes(
         env = dict(os.environ)
         env[KEY_ENV] = key.hex()
         env.setdefault("OPENBLAS_NUM_THREADS", "1")
-        env["PYTHONPATH"] = str(ROOT) + (
-            os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else ""
-        )
         log_dir = opts.log_dir
         if log_dir is not None:
             log_dir.mkdir(parents=True, exist_ok=True)

@@ -10,8 +10,7 @@ from pathlib import Path
 
 import yaml
 from pydantic import ValidationError
-
-from missions.schema import Mission
+from refswarm.missions.schema import Mission
 
 
 class MissionError(ValueError):

@@ -3,11 +3,11 @@
 
 The launcher (``refswarm run``) turns its MAVLink options into per-vehicle arguments of the
 ``refswarm vehicle`` processes (:func:`vehicle_arguments`); each vehicle process attaches a
-:class:`agents.mavlink_vehicle.TeamBridge` to its quadrotor (:func:`attach`) right after
+:class:`refswarm.agents.mavlink_vehicle.TeamBridge` to its quadrotor (:func:`attach`) right after
 building it, so the vehicle's tick and the launcher's clock are untouched:
 
 - ``--mavlink``: vehicle ``i`` is the PX4-SITL-style MAVLink vehicle with system id ``i``
-  (:class:`comms.mavlink.VehicleEndpoint`): telemetry to 127.0.0.1:``api_base + i - 1``
+  (:class:`refswarm.comms.mavlink.VehicleEndpoint`): telemetry to 127.0.0.1:``api_base + i - 1``
   (default 14540, MAVSDK / MAVSDK-Python listen there) and to 127.0.0.1:``gcs_port`` (default
   14550, QGroundControl / MAVProxy), bound to ``bind_base + i - 1`` (default 14580; 0 = any
   free port), its traffic logged to ``<run dir>/vehicle-<i>.tlog``.  Outside OFFBOARD it flies
@@ -17,7 +17,7 @@ building it, so the vehicle's tick and the launcher's clock are untouched:
 - ``--stream-setpoints URL_TEMPLATE``: each vehicle process streams its own team reference
   (position, velocity, acceleration, yaw, NED) to the external autopilot at
   ``URL_TEMPLATE.format(id=i, port=stream_base + i - 1)`` with a
-  :class:`comms.setpoint_streamer.SetpointLink` (default 50 Hz, PX4 offboard sequence or
+  :class:`refswarm.comms.setpoint_streamer.SetpointLink` (default 50 Hz, PX4 offboard sequence or
   ArduPilot GUIDED), on its own thread.  The run's own vehicles keep flying their references
   (they are the simulated shadow of the external vehicles; the score is the shadow's).
 
@@ -105,7 +105,7 @@ def vehicle_arguments(args, mission, out_dir: Path) -> dict[int, list[str]]:
     ``REFSWARM_MAVLINK_KEY`` in this process's environment (inherited by the vehicles; a key
     never goes on a command line).
     """
-    from comms.mavlink.protocol import expand_url, signing_key
+    from refswarm.comms.mavlink.protocol import expand_url, signing_key
 
     if not (args.mavlink or args.stream_setpoints):
         return {}
@@ -160,10 +160,10 @@ def attach(vehicle, args):
     without MAVLink options.  Raises ValueError / OSError (one line) if it cannot be set up."""
     if not (getattr(args, "mavlink", False) or getattr(args, "stream_url", None)):
         return None
-    from agents.mavlink_vehicle import TeamBridge
-    from comms.mavlink.endpoint import EndpointConfig, VehicleEndpoint
-    from comms.mavlink.protocol import signing_key
-    from comms.setpoint_streamer import SetpointLink, SetpointStreamer
+    from refswarm.agents.mavlink_vehicle import TeamBridge
+    from refswarm.comms.mavlink.endpoint import EndpointConfig, VehicleEndpoint
+    from refswarm.comms.mavlink.protocol import signing_key
+    from refswarm.comms.setpoint_streamer import SetpointLink, SetpointStreamer
 
     if not getattr(args, "realtime", False):
         # lockstep batches are checkpointed by deep copy (and run faster than the wall clock)

@@ -17,9 +17,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-
-from missions.reproduce.output import figure
-from missions.runner import RunResult
+from refswarm.missions.reproduce.output import figure
+from refswarm.missions.runner import RunResult
 
 
 def panel_bounds(ticks: np.ndarray, stamps: list[int], n_ticks: int) -> list[tuple[int, int]]:

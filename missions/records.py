@@ -1,9 +1,9 @@
 """What a vehicle process reports at the end of a run, and its stand-in in the launcher.
 
-The scoring code (:mod:`missions.scoring`) reads vehicles through a handful of attributes
+The scoring code (:mod:`refswarm.missions.scoring`) reads vehicles through a handful of attributes
 (``id``, ``lost``, ``applied``, ``issued``, ``replica.log/k/H/history``, ``channel.counters``,
 ``mover.saturation_violations``, ``reports_sent``, ``checksum_mismatches``).
-:func:`summary` turns a live :class:`agents.vehicle.Vehicle` into a JSON header plus its
+:func:`summary` turns a live :class:`refswarm.agents.vehicle.Vehicle` into a JSON header plus its
 replica history; :class:`VehicleRecord` rebuilds those attributes in the launcher, so the
 in-process and the multi-process runs are scored by the same code.
 """
@@ -14,10 +14,9 @@ from dataclasses import asdict
 from types import SimpleNamespace
 
 import numpy as np
-
-from agents.vehicle import ApplyRecord
-from comms.messages import Decision
-from comms.reliable import ChannelCounters
+from refswarm.agents.vehicle import ApplyRecord
+from refswarm.comms.messages import Decision
+from refswarm.comms.reliable import ChannelCounters
 
 
 def decision_to_list(d: Decision) -> list:

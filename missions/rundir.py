@@ -14,13 +14,12 @@ from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
-
-from missions.build import Overrides, build
-from missions.loader import load
-from missions.plots import plot_run
-from missions.reproduce.output import write_metrics
-from missions.runner import RunResult, run
-from missions.scoring import score
+from refswarm.missions.build import Overrides, build
+from refswarm.missions.loader import load
+from refswarm.missions.plots import plot_run
+from refswarm.missions.reproduce.output import write_metrics
+from refswarm.missions.runner import RunResult, run
+from refswarm.missions.scoring import score
 
 LIBRARY = Path(__file__).parent / "library"
 
@@ -92,8 +91,8 @@ def run_mission(
 
     ``transport="inproc"``: every vehicle in this process; ``progress(scenario, tick, wall_s)``
     every 200 ticks.  ``transport="zenoh"``: one process per vehicle
-    (:func:`missions.launcher.run_processes` with ``launch``, a
-    :class:`missions.launcher.LaunchOptions`); ``progress(k, n_ticks, wall_s, info)`` per batch;
+    (:func:`refswarm.missions.launcher.run_processes` with ``launch``, a
+    :class:`refswarm.missions.launcher.LaunchOptions`); ``progress(k, n_ticks, wall_s, info)`` per batch;
     ``score.json`` then also holds a ``transport`` section (frame bytes, delivery latency).
     """
     ov = overrides or Overrides()
@@ -101,7 +100,7 @@ def run_mission(
     seed = mission.seed if ov.seed is None else ov.seed
     out_dir = Path(out) if out else Path("runs") / f"{mission.name}-s{seed}"
     if transport == "zenoh":
-        from missions.launcher import LaunchOptions, run_processes
+        from refswarm.missions.launcher import LaunchOptions, run_processes
 
         opts = launch or LaunchOptions()
         if opts.log_dir is None:

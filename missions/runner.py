@@ -14,8 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from missions.build import Scenario
+from refswarm.missions.build import Scenario
 
 
 @dataclass

@@ -34,7 +34,7 @@ class ReferenceSpec(_M):
         None,
         gt=0,
         description="EXTENSION: smooth isotropic limit of every reference acceleration, m/s^2 "
-        "(dynamics.team_reference.limit_acceleration); choose it below what the vehicles can "
+        "(refswarm.dynamics.team_reference.limit_acceleration); choose it below what the vehicles can "
         "do, e.g. (thrust - drag at cruise) / heaviest mass with a margin for the controller; "
         "null (default): unlimited, the dissertation's reference",
     )
@@ -49,7 +49,7 @@ class ReferenceSpec(_M):
         ge=0,
         description="EXTENSION: anticipatory pair term, 1/s: references closing on each other "
         "within r_damping are pushed apart in proportion to the closing speed "
-        "(dynamics.team_reference.closing_damping_force); needed with a low accel_max when "
+        "(refswarm.dynamics.team_reference.closing_damping_force); needed with a low accel_max when "
         "groups cross head-on; 0 (default): off, the dissertation's (10.7) only",
     )
     r_damping: float = Field(5.0, gt=0, description="range of closing_damping, m")

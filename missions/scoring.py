@@ -14,10 +14,9 @@ import math
 import re
 
 import numpy as np
-
-from agents.replica import Replica
-from comms.messages import state_message_size
-from missions.runner import RunResult
+from refswarm.agents.replica import Replica
+from refswarm.comms.messages import state_message_size
+from refswarm.missions.runner import RunResult
 
 #: The metric keys DESIGN.md requires in every score.json.
 METRIC_KEYS = (

@@ -2,7 +2,7 @@
 
 The process builds *only its own* vehicle from the mission file (plant, adaptive controller,
 replica of every teammate's reference system, decision maker), joins the team over Zenoh
-(:class:`comms.zenoh_transport.ZenohEndpoint` on ``team/**``), holds the liveliness token
+(:class:`refswarm.comms.zenoh_transport.ZenohEndpoint` on ``team/**``), holds the liveliness token
 ``alive/<id>`` and follows the launcher's clock:
 
 1. on start it sends ``ready`` (its tick-0 ground truth) on ``ack/<id>``;
@@ -71,7 +71,7 @@ def _restore(checkpoint: tuple):
 def _await_bye(clock, wkey, stop, resend, timeout_s: float = 20.0) -> None:
     """Keep the session open until the launcher confirms the summary (closing a session
     at once can drop a large message still in flight); re-send it every 2 s."""
-    from missions.wire import WireError, unpack
+    from refswarm.missions.wire import WireError, unpack
 
     end = time.monotonic() + timeout_s
     next_resend = time.monotonic() + 2.0
@@ -98,14 +98,14 @@ def _close_bridge(bridge, vid: int) -> None:
 
 def run_vehicle(args) -> int:
     """Body of ``refswarm vehicle`` (exit codes as the CLI: 0 ok, 2 bad input, 3 internal)."""
-    from comms.zenoh_session import ZenohBus
-    from comms.zenoh_transport import ZenohTransport
-    from missions.build import Overrides, build
-    from missions.loader import MissionError, load
-    from missions.mavlink_run import attach as attach_mavlink
-    from missions.records import summary
-    from missions.runner import sample_truth, tick_truth
-    from missions.wire import WireError, pack, unpack, wire_key
+    from refswarm.comms.zenoh_session import ZenohBus
+    from refswarm.comms.zenoh_transport import ZenohTransport
+    from refswarm.missions.build import Overrides, build
+    from refswarm.missions.loader import MissionError, load
+    from refswarm.missions.mavlink_run import attach as attach_mavlink
+    from refswarm.missions.records import summary
+    from refswarm.missions.runner import sample_truth, tick_truth
+    from refswarm.missions.wire import WireError, pack, unpack, wire_key
 
     try:
         key = team_key(os.environ.get(KEY_ENV))

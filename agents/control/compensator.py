@@ -8,7 +8,7 @@ For plants of the class (2.1), ``dx = f(x) + B u`` with ``f`` and ``B`` unknown,
 with the update laws (2.42)-(2.45), the augmented reference (2.31) and the closed-form
 derivative (2.35)-(2.38) of ``u_d``.  Theorem 2.4.1 keeps ``|u_i| <= u_max`` and
 ``|du_i/dt| <= du_max`` by recomputing the reference input (2.67)-(2.74), see
-:mod:`agents.control.saturation`.  The algebra follows the spec's §3.3 step by step, with the
+:mod:`refswarm.agents.control.saturation`.  The algebra follows the spec's §3.3 step by step, with the
 sign correction F4 (``H`` is ``f_c`` viewed as a function of ``r``), the dot restorations F1/F3
 (``dx_r1`` in (2.38)) and the Lyapunov weight ½ on the Theta2 term (F5).
 
@@ -28,16 +28,15 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from agents.control.derivative_estimator import DerivativeEstimatorGains, estimator_rates
-from agents.control.design import (
+from refswarm.agents.control.derivative_estimator import DerivativeEstimatorGains, estimator_rates
+from refswarm.agents.control.design import (
     DesignError,
     ReferenceModel,
     as_matrix,
     lqr_gain,
     require_positive_definite,
 )
-from agents.control.saturation import clip_amplitude, sigma_star
+from refswarm.agents.control.saturation import clip_amplitude, sigma_star
 
 VARIANTS = ("V0", "V1", "V2", "V3")
 

@@ -17,7 +17,7 @@ Amplitude saturation (spec §9.6, the Chapter-2 method for a static law): every 
 ``tau = tau_0 - A F`` and F is affine in the reference input ``r_s`` through
 ``J_s^T(psi) omega0^2 r_s``; the clipped command is produced exactly by the reference input
 ``r_s = r_sd + K_s^{-1}(sat(tau*) - tau*)`` with ``K_s^{-1} = -omega0^{-2} J_s(psi) A^{-1}``
-(:func:`agents.control.saturation.reshape_reference`), and the same modified ``r_s`` drives the
+(:func:`refswarm.agents.control.saturation.reshape_reference`), and the same modified ``r_s`` drives the
 reference model and every other use of F, so the error identities ((6.44) for 6.4) stay exact.
 """
 
@@ -27,9 +27,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-from agents.control.saturation import clip_amplitude, reshape_reference
-from dynamics.integrate import SimulationDiverged
+from refswarm.agents.control.saturation import clip_amplitude, reshape_reference
+from refswarm.dynamics.integrate import SimulationDiverged
 
 #: |det(B_e Theta2)| below this aborts the run (DECIDE-4).
 DET_MIN = 1e-12

@@ -15,7 +15,7 @@
   ``known=True`` is the known-parameter DSC law (6.22).
 
 All laws are ``tau = tau_0 - A F`` (A the 2x2 returned with it) so the amplitude limits act
-through the reference input (spec §9.6, :func:`agents.control.marine_common.saturate`).
+through the reference input (spec §9.6, :func:`refswarm.agents.control.marine_common.saturate`).
 """
 
 from __future__ import annotations
@@ -23,9 +23,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from agents.control.marine_common import ReferenceParams, geometry, inv2, phi2, saturate
-from dynamics.marine import MarineParams, phi1_list, theta1_star, theta2v_star
+from refswarm.agents.control.marine_common import ReferenceParams, geometry, inv2, phi2, saturate
+from refswarm.dynamics.marine import MarineParams, phi1_list, theta1_star, theta2v_star
 
 
 @dataclass(frozen=True)

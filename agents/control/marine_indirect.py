@@ -29,15 +29,14 @@ from dataclasses import dataclass
 from operator import mul
 
 import numpy as np
-
-from agents.control.marine_common import (
+from refswarm.agents.control.marine_common import (
     ReferenceParams,
     geometry,
     inv2,
     phi2,
     saturate,
 )
-from dynamics.marine import phi1_list
+from refswarm.dynamics.marine import phi1_list
 
 
 @dataclass(frozen=True)

@@ -28,9 +28,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-
-from dynamics.integrate import Trajectory, simulate
-from dynamics.marine import FullyActuatedVehicle, phi1
+from refswarm.dynamics.integrate import Trajectory, simulate
+from refswarm.dynamics.marine import FullyActuatedVehicle, phi1
 
 S3 = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
 

@@ -37,9 +37,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from dynamics.integrate import SimulationDiverged
-from dynamics.quadrotor import LAMBDA, QuadrotorParams
+from refswarm.dynamics.integrate import SimulationDiverged
+from refswarm.dynamics.quadrotor import LAMBDA, QuadrotorParams
 
 #: Permutation Pi of (3.29): ``Pi taubar = [tau_phi, tau_theta, tau_psi, f_z]``.
 PI = np.array([[0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1], [1, 0, 0, 0]], dtype=float)

@@ -9,9 +9,12 @@ dynamic compensator of Theorem 2.3.1 extends; it does not handle saturation.
 from __future__ import annotations
 
 import numpy as np
-
-from agents.control.compensator import CompensatorDesign, CompensatorInitial, TrueParameters
-from agents.control.design import as_matrix
+from refswarm.agents.control.compensator import (
+    CompensatorDesign,
+    CompensatorInitial,
+    TrueParameters,
+)
+from refswarm.agents.control.design import as_matrix
 
 
 class StaticAdaptiveLaw:

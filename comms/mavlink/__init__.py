@@ -1,6 +1,6 @@
 """The MAVLink bridge: a PX4-SITL-style vehicle endpoint and its wire plumbing (issue 6)."""
 
-from comms.mavlink.endpoint import (
+from refswarm.comms.mavlink.endpoint import (
     MODES,
     WHITELIST,
     EndpointConfig,
@@ -9,7 +9,7 @@ from comms.mavlink.endpoint import (
     VehicleEndpoint,
     VehicleState,
 )
-from comms.mavlink.protocol import expand_url, parse_udp_url, signing_key
+from refswarm.comms.mavlink.protocol import expand_url, parse_udp_url, signing_key
 
 __all__ = [
     "MODES",

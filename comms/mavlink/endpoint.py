@@ -58,7 +58,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from comms.mavlink.protocol import (
+from refswarm.comms.mavlink.protocol import (
     ATT_IGNORE_ATTITUDE,
     ATT_IGNORE_PITCH_RATE,
     ATT_IGNORE_ROLL_RATE,

@@ -12,12 +12,11 @@ from functools import cache
 from pathlib import Path
 
 import numpy as np
-
-from agents.control.compensator import lyapunov
-from dynamics.integrate import Trajectory
-from missions.reproduce import ch2_setups as setups
-from missions.reproduce.output import columns_of, figure, write_csv, write_metrics
-from missions.reproduce.registry import Example
+from refswarm.agents.control.compensator import lyapunov
+from refswarm.dynamics.integrate import Trajectory
+from refswarm.missions.reproduce import ch2_setups as setups
+from refswarm.missions.reproduce.output import columns_of, figure, write_csv, write_metrics
+from refswarm.missions.reproduce.registry import Example
 
 
 @dataclass
@@ -318,7 +317,7 @@ def _mu_figure(title: str, main: Run, mu: dict):
 
 
 def _mu_case(out: Path, du_max: float, title: str) -> dict:
-    from missions.reproduce.ch2_mu import run_mu_modification
+    from refswarm.missions.reproduce.ch2_mu import run_mu_modification
 
     main = scalar_run(du_max)
     mu = run_mu_modification(du_max)

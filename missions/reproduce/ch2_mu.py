@@ -1,17 +1,17 @@
 """Example 2.5.3's comparison baseline: the µ-modification of [33] on the scalar plant (2.79).
 
 ``run_mu_modification(du_max)`` simulates the controller of
-:mod:`agents.control.mu_modification` on plant (2.79) with
+:mod:`refswarm.agents.control.mu_modification` on plant (2.79) with
 ``x_d(t) = 0.7 (sin 2t + sin 0.4t)``, ``u_max = 0.94``, 50 s, fixed-step RK4 at ``h = 1e-3``:
 
 * ``du_max = inf`` (Fig. 2.11): the plant receives ``u = u_max sat(u_c/u_max)`` directly (the
   actuator the method is designed for); ``du`` is the central difference of the per-step ``u``
   (``numpy.gradient``), since ``u`` is then an algebraic signal.
 * finite ``du_max`` (Fig. 2.12): the plant receives the state ``u_a`` of a
-  :class:`~agents.control.mu_modification.RateLimitedActuator` driven by
+  :class:`~refswarm.agents.control.mu_modification.RateLimitedActuator` driven by
   ``u_max sat(u_c/u_max)``; ``du`` is its rate, evaluated at every sample, so
   ``|du| <= du_max`` holds exactly.  The controller is not told (module docstring of
-  :mod:`agents.control.mu_modification`).
+  :mod:`refswarm.agents.control.mu_modification`).
 """
 
 from __future__ import annotations
@@ -20,8 +20,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-from agents.control.mu_modification import (
+from refswarm.agents.control.mu_modification import (
     MuModController,
     MuModDesign,
     MuModInitial,
@@ -29,8 +28,8 @@ from agents.control.mu_modification import (
     example_design,
     sat,
 )
-from dynamics.integrate import SimulationDiverged, simulate
-from dynamics.scalar_plant import ScalarPlant
+from refswarm.dynamics.integrate import SimulationDiverged, simulate
+from refswarm.dynamics.scalar_plant import ScalarPlant
 
 U_MAX = 0.94
 HORIZON = 50.0

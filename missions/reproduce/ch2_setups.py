@@ -9,19 +9,18 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-
-from agents.closed_loop import ClosedLoop
-from agents.control.compensator import (
+from refswarm.agents.closed_loop import ClosedLoop
+from refswarm.agents.control.compensator import (
     AdaptiveCompensator,
     CompensatorDesign,
     CompensatorInitial,
     CompensatorLimits,
     TrueParameters,
 )
-from agents.control.design import ExactInversion, ReferenceModel
-from dynamics.lienard import Lienard, lienard_regressor, lienard_regressor_jacobian
-from dynamics.scalar_plant import ScalarPlant, scalar_regressor, scalar_regressor_jacobian
-from dynamics.spacecraft import (
+from refswarm.agents.control.design import ExactInversion, ReferenceModel
+from refswarm.dynamics.lienard import Lienard, lienard_regressor, lienard_regressor_jacobian
+from refswarm.dynamics.scalar_plant import ScalarPlant, scalar_regressor, scalar_regressor_jacobian
+from refswarm.dynamics.spacecraft import (
     Spacecraft,
     gyroscopic_matrix,
     spacecraft_regressor,

@@ -8,7 +8,7 @@
   (spec §5.4) and an adaptive step holds the transient at a cost of ~1.4e4 steps.  (Started
   after the transient, RK4 at 1 ms still diverges at t = 14 s: the adaptive mode stiffens
   slowly while the estimates drift.)
-- ``ch3-quadrotor-position``: the flyable configuration (:mod:`agents.quadrotor_flight`) with a
+- ``ch3-quadrotor-position``: the flyable configuration (:mod:`refswarm.agents.quadrotor_flight`) with a
   vehicle 30 % heavier and with 20 % less inertia than the controller's model, following a
   horizontal circle (radius 5 m, 1 m/s, 10 m altitude) from hover at the circle's start.
 """
@@ -19,14 +19,13 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-from agents.control.quadrotor import theta_star
-from agents.quadrotor_flight import FlyableQuadrotor, Setpoint, flyable_configuration
-from dynamics.integrate import simulate
-from dynamics.quadrotor import Quadrotor, QuadrotorParams, hover_state, perturbed
-from missions.reproduce.ch3_setups import desired, example_loop
-from missions.reproduce.output import columns_of, figure, write_csv, write_metrics
-from missions.reproduce.registry import Example
+from refswarm.agents.control.quadrotor import theta_star
+from refswarm.agents.quadrotor_flight import FlyableQuadrotor, Setpoint, flyable_configuration
+from refswarm.dynamics.integrate import simulate
+from refswarm.dynamics.quadrotor import Quadrotor, QuadrotorParams, hover_state, perturbed
+from refswarm.missions.reproduce.ch3_setups import desired, example_loop
+from refswarm.missions.reproduce.output import columns_of, figure, write_csv, write_metrics
+from refswarm.missions.reproduce.registry import Example
 
 #: Spec ch03 §5.4, Scenario A sample table: t, roll, pitch, yaw [deg], z [m], ref roll, ref z.
 SPEC_TABLE_A = np.array(

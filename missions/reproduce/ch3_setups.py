@@ -15,14 +15,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from agents.control.quadrotor import (
+from refswarm.agents.control.quadrotor import (
     QuadrotorController,
     QuadrotorControllerDesign,
     reference_input,
     theta_star,
 )
-from dynamics.quadrotor import Quadrotor, QuadrotorParams
+from refswarm.dynamics.quadrotor import Quadrotor, QuadrotorParams
 
 A_DES = np.pi / 12.0
 B_DES = 2.0 * np.pi / 10.0

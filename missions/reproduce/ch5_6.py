@@ -24,20 +24,24 @@ import math
 from pathlib import Path
 
 import numpy as np
-
-from agents.control.marine_direct import Chapter5Law, DirectAdaptive, DscAdaptive, TrackingGains
-from agents.control.marine_indirect import THETA2V_0, IndirectAdaptive, IndirectGains
-from agents.marine_loop import CirclePath, EightPath, MarineLoop
-from dynamics.integrate import Trajectory, simulate
-from dynamics.marine import (
+from refswarm.agents.control.marine_direct import (
+    Chapter5Law,
+    DirectAdaptive,
+    DscAdaptive,
+    TrackingGains,
+)
+from refswarm.agents.control.marine_indirect import THETA2V_0, IndirectAdaptive, IndirectGains
+from refswarm.agents.marine_loop import CirclePath, EightPath, MarineLoop
+from refswarm.dynamics.integrate import Trajectory, simulate
+from refswarm.dynamics.marine import (
     MarineVehicle,
     squid2,
     zero_dynamics,
     zero_dynamics_jacobian,
     zero_dynamics_jacobian_printed,
 )
-from missions.reproduce.output import figure, write_csv, write_metrics
-from missions.reproduce.registry import Example
+from refswarm.missions.reproduce.output import figure, write_csv, write_metrics
+from refswarm.missions.reproduce.registry import Example
 
 XR0_C_CIRCLE = (0.6 * math.sqrt(2.0), -0.6 * math.sqrt(2.0), 0.0, 0.0)
 

@@ -15,11 +15,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-from agents.control.observers.riccati import riccati_like
-from missions.reproduce import ch7_9_setups as S
-from missions.reproduce.output import columns_of, figure, write_csv, write_metrics
-from missions.reproduce.registry import Example
+from refswarm.agents.control.observers.riccati import riccati_like
+from refswarm.missions.reproduce import ch7_9_setups as S
+from refswarm.missions.reproduce.output import columns_of, figure, write_csv, write_metrics
+from refswarm.missions.reproduce.registry import Example
 
 R2D = 180.0 / math.pi
 SAMPLE = 0.01

@@ -1,7 +1,7 @@
 """Closed loops of Examples 7.4.1-7.4.3, 8.5.1-8.5.3 and 9.5.1-9.5.3 (spec ch07-09, profile R1).
 
 Every setup is one flat ODE ``[plant x, controller/observer s]`` integrated by fixed-step RK4
-(:func:`dynamics.integrate.simulate`).  ``evaluate(t, s, x) -> (ds, u, signals)`` sees the true
+(:func:`refswarm.dynamics.integrate.simulate`).  ``evaluate(t, s, x) -> (ds, u, signals)`` sees the true
 state only through the measurement ``y`` (and, in Ex. 7.4.3, through the test input tau of D-7,
 which the observer does not use).  ``eps`` is the measured derivative-estimator error of spec
 1.4.8, computed from the true ``dy`` (known in simulation only).
@@ -14,27 +14,26 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-
-from agents.control.observers.aivsde import AivsdeGains
-from agents.control.observers.output_feedback import (
+from refswarm.agents.control.observers.aivsde import AivsdeGains
+from refswarm.agents.control.observers.output_feedback import (
     ControlledModel,
     ObserverBasedController,
     TrackingDesign,
 )
-from agents.control.observers.output_predictor import (
+from refswarm.agents.control.observers.output_predictor import (
     PredictorController,
     PredictorDesign,
     corollary_predictor,
 )
-from agents.control.observers.prediction_observer import (
+from refswarm.agents.control.observers.prediction_observer import (
     MeasuredModel,
     ObserverDesign,
     PredictionObserver,
 )
-from dynamics import helicopter3dof as heli
-from dynamics.integrate import simulate
-from dynamics.measurement import Sampler, SmoothingFilter, quantise
-from dynamics.nonaffine_examples import Oscillator, ThreeState, ThreeStateInput, sech2
+from refswarm.dynamics import helicopter3dof as heli
+from refswarm.dynamics.integrate import simulate
+from refswarm.dynamics.measurement import Sampler, SmoothingFilter, quantise
+from refswarm.dynamics.nonaffine_examples import Oscillator, ThreeState, ThreeStateInput, sech2
 
 DEG = math.pi / 180.0
 

@@ -12,10 +12,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 CHAPTER_MODULES = (
-    "missions.reproduce.ch2",
-    "missions.reproduce.ch3",
-    "missions.reproduce.ch5_6",
-    "missions.reproduce.ch7_9",
+    "refswarm.missions.reproduce.ch2",
+    "refswarm.missions.reproduce.ch3",
+    "refswarm.missions.reproduce.ch5_6",
+    "refswarm.missions.reproduce.ch7_9",
 )
 
 

@@ -4,9 +4,8 @@ import math
 
 import numpy as np
 import pytest
-
-import agents.auv_kind  # noqa: F401  (registers "auv")
-from agents.vehicle_kinds import Setpoint, make_mover
+import refswarm.agents.auv_kind  # noqa: F401  (registers "auv")
+from refswarm.agents.vehicle_kinds import Setpoint, make_mover
 
 
 def _wave(t, v=0.5, amp=4.0, period=60.0):

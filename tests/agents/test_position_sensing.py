@@ -7,8 +7,7 @@ import math
 
 import numpy as np
 import pytest
-
-from agents.vehicle_kinds import Setpoint, make_mover
+from refswarm.agents.vehicle_kinds import Setpoint, make_mover
 
 
 def _circle(t: float) -> Setpoint:

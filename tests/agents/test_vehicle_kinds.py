@@ -2,9 +2,14 @@
 
 import numpy as np
 import pytest
-
-from agents.vehicle_kinds import VEHICLE_KINDS, IdealMover, Setpoint, make_mover, register_kind
-from dynamics.trajectories import Sinusoid
+from refswarm.agents.vehicle_kinds import (
+    VEHICLE_KINDS,
+    IdealMover,
+    Setpoint,
+    make_mover,
+    register_kind,
+)
+from refswarm.dynamics.trajectories import Sinusoid
 
 
 @pytest.mark.parametrize("dim", [2, 3])

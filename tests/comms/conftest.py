@@ -21,7 +21,7 @@ class Sitl:
     def __init__(self, args: list[str]) -> None:
         env = dict(os.environ, OPENBLAS_NUM_THREADS="1", PYTHONUNBUFFERED="1")
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "missions.cli", "sitl", *args],
+            [sys.executable, "-m", "refswarm", "sitl", *args],
             cwd=ROOT,
             env=env,
             stdout=subprocess.PIPE,

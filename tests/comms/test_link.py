@@ -1,8 +1,7 @@
 """Link impairment: delay, jitter, Bernoulli and Gilbert-Elliott loss, seeded."""
 
 import numpy as np
-
-from comms.link import LinkModel, LinkParameters, LinkState, LossModel
+from refswarm.comms.link import LinkModel, LinkParameters, LinkState, LossModel
 
 
 def _arrivals(params, n=20000, seed=3):

@@ -11,9 +11,8 @@ import socket
 
 import numpy as np
 import pytest
-
-from comms.mavlink.endpoint import EndpointConfig, Target, VehicleEndpoint, VehicleState
-from comms.mavlink.protocol import (
+from refswarm.comms.mavlink.endpoint import EndpointConfig, Target, VehicleEndpoint, VehicleState
+from refswarm.comms.mavlink.protocol import (
     MASK_ACCELERATION,
     MASK_POSITION,
     MASK_POSITION_VELOCITY,

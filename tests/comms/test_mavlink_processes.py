@@ -13,9 +13,7 @@ import sys
 import time
 
 import pytest
-from udp_helpers import ROOT, free_udp_block, free_udp_port
-
-from comms.mavlink.protocol import (
+from refswarm.comms.mavlink.protocol import (
     MASK_POSITION,
     DatagramParser,
     enable_signing,
@@ -24,6 +22,7 @@ from comms.mavlink.protocol import (
     pack,
     signing_key,
 )
+from udp_helpers import ROOT, free_udp_block, free_udp_port
 
 
 class Client:
@@ -295,7 +294,7 @@ def test_streamer_drives_two_vehicles_through_offboard_at_the_requested_rate(
     rate = 40.0
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
     run = subprocess.run(
-        [sys.executable, "-m", "missions.cli", "stream", "--url", "udpin:127.0.0.1:{port}",
+        [sys.executable, "-m", "refswarm", "stream", "--url", "udpin:127.0.0.1:{port}",
          "--base-port", str(base), "--ids", "1", "2", "--setpoint", "1.5,2,-11,0.5",
          "--spacing", "0,2,0", "--rate", str(rate), "--duration", "6"],
         cwd=ROOT, env=env, capture_output=True, text=True, timeout=30,

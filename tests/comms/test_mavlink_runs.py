@@ -25,9 +25,8 @@ import time
 from pathlib import Path
 
 import pytest
+from refswarm.comms.mavlink.protocol import DatagramParser, new_mav
 from udp_helpers import ROOT, first_item, free_udp_block, free_udp_port  # noqa: E402
-
-from comms.mavlink.protocol import DatagramParser, new_mav
 
 MISSION = "quadrotor-formation"
 
@@ -40,7 +39,7 @@ class Run:
         self.out = out
         env = dict(os.environ, OPENBLAS_NUM_THREADS="1", PYTHONUNBUFFERED="1")
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "missions.cli", "run", MISSION, "--quiet", "--out", str(out),
+            [sys.executable, "-m", "refswarm", "run", MISSION, "--quiet", "--out", str(out),
              *args],
             cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
             start_new_session=True,
@@ -366,7 +365,7 @@ def test_stream_setpoints_of_one_run_drive_the_vehicles_of_another(runs, tmp_pat
     ],
 )  # fmt: skip
 def test_bad_mavlink_options_are_one_line_errors(argv, message, capsys, tmp_path):
-    from missions.cli import main
+    from refswarm.missions.cli import main
 
     assert main(["run", *argv, "--quiet", "--out", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err

@@ -1,8 +1,7 @@
 """Message encoding and authentication."""
 
 import pytest
-
-from comms.messages import (
+from refswarm.comms.messages import (
     TAG_BYTES,
     Ack,
     AuthenticationError,

@@ -1,9 +1,9 @@
 """Repair layer: acks + back-off re-broadcast deliver every decision once, and are counted."""
 
-from comms.inproc import InProcTransport
-from comms.link import LinkModel, LinkParameters, LossModel
-from comms.messages import Codec, Decision, run_key, run_tag
-from comms.reliable import ReliableChannel
+from refswarm.comms.inproc import InProcTransport
+from refswarm.comms.link import LinkModel, LinkParameters, LossModel
+from refswarm.comms.messages import Codec, Decision, run_key, run_tag
+from refswarm.comms.reliable import ReliableChannel
 
 
 def _team(loss, delay, n=4, seed=1):

@@ -11,11 +11,10 @@ import threading
 import time
 
 import pytest
+from refswarm.comms.mavlink.endpoint import Target
+from refswarm.comms.mavlink.protocol import DatagramParser, new_mav, pack
+from refswarm.comms.setpoint_streamer import SetpointLink, SetpointStreamer
 from udp_helpers import ROOT
-
-from comms.mavlink.endpoint import Target
-from comms.mavlink.protocol import DatagramParser, new_mav, pack
-from comms.setpoint_streamer import SetpointLink, SetpointStreamer
 
 
 def test_rate_is_never_below_20_hz_and_px4_prestream_exceeds_1_s():
@@ -83,7 +82,7 @@ def test_ardupilot_guided_sequence_on_the_wire():
 def _cli(*args, timeout=20):
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
     return subprocess.run(
-        [sys.executable, "-m", "missions.cli", *args],
+        [sys.executable, "-m", "refswarm", *args],
         cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout,
     )  # fmt: skip
 

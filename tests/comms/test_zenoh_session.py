@@ -11,7 +11,7 @@ import pytest
 
 pytest.importorskip("zenoh")
 
-from comms.zenoh_session import EmbeddedRouter, ZenohBus, session_config  # noqa: E402
+from refswarm.comms.zenoh_session import EmbeddedRouter, ZenohBus, session_config  # noqa: E402
 
 
 def _wait_for(predicate, timeout):
@@ -55,7 +55,7 @@ def test_other_runs_are_not_heard():
 CHILD = textwrap.dedent(
     """
     import sys, time
-    from comms.zenoh_session import ZenohBus
+    from refswarm.comms.zenoh_session import ZenohBus
     bus = ZenohBus("live", connect=[sys.argv[1]])
     bus.declare_alive("7")
     print("ready", flush=True)

@@ -2,8 +2,7 @@
 
 import numpy as np
 import pytest
-
-from dynamics.integrate import SimulationDiverged, rk4_step, simulate
+from refswarm.dynamics.integrate import SimulationDiverged, rk4_step, simulate
 
 
 def oscillator(t, x):

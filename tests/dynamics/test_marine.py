@@ -4,9 +4,8 @@ import math
 
 import numpy as np
 import pytest
-
-from dynamics.integrate import simulate
-from dynamics.marine import (
+from refswarm.dynamics.integrate import simulate
+from refswarm.dynamics.marine import (
     MarineParams,
     MarineVehicle,
     coriolis,

@@ -6,9 +6,8 @@ import math
 
 import numpy as np
 import pytest
-
-from dynamics.integrate import simulate
-from dynamics.measurement import ENCODER_STEP, Sampler, SmoothingFilter, quantise
+from refswarm.dynamics.integrate import simulate
+from refswarm.dynamics.measurement import ENCODER_STEP, Sampler, SmoothingFilter, quantise
 
 
 def test_quantiser_step_and_error():

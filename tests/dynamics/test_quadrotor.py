@@ -2,9 +2,8 @@
 
 import numpy as np
 import pytest
-
-from dynamics.integrate import rk4_step
-from dynamics.quadrotor import (
+from refswarm.dynamics.integrate import rk4_step
+from refswarm.dynamics.quadrotor import (
     J1,
     J2,
     LAMBDA,

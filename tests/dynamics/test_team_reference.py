@@ -2,11 +2,10 @@
 
 import numpy as np
 import pytest
-
-from agents.plan import Action, TaskDef, TeamPlan
-from agents.replica import Replica
-from comms.messages import Decision
-from dynamics.team_reference import (
+from refswarm.agents.plan import Action, TaskDef, TeamPlan
+from refswarm.agents.replica import Replica
+from refswarm.comms.messages import Decision
+from refswarm.dynamics.team_reference import (
     ReferenceParameters,
     collision_force,
     collision_force_loop,
@@ -14,7 +13,7 @@ from dynamics.team_reference import (
     pair_potential_zero,
     phi,
 )
-from dynamics.trajectories import Line
+from refswarm.dynamics.trajectories import Line
 
 
 @pytest.mark.parametrize("dim", [2, 3])
@@ -111,7 +110,7 @@ def test_centroid_follows_the_desired_point():
 
 
 def test_acceleration_limit_is_smooth_bounded_and_nearly_identity_when_small():
-    from dynamics.team_reference import limit_acceleration
+    from refswarm.dynamics.team_reference import limit_acceleration
 
     rng = np.random.default_rng(3)
     acc = rng.normal(0.0, 30.0, (200, 3))
@@ -129,7 +128,7 @@ def test_acceleration_limit_is_smooth_bounded_and_nearly_identity_when_small():
 
 def test_speed_governor_stops_the_speed_near_its_limit():
     """A reference pushed at a_max along its velocity settles at about v_max (soft limit)."""
-    from dynamics.team_reference import limit_acceleration
+    from refswarm.dynamics.team_reference import limit_acceleration
 
     v = np.array([[1.0, 0.0]])
     push = np.array([[2.0, 0.0]])
@@ -165,9 +164,8 @@ def test_limited_reference_replicas_stay_bit_identical():
 
 def _collision_force_pdist(pos, alpha, beta, r_cut, pair_mask):
     """The condensed path as first written (scipy pdist + squareform), kept to pin the bits."""
+    from refswarm.dynamics.team_reference import D_FLOOR, upper_pairs
     from scipy.spatial.distance import pdist, squareform
-
-    from dynamics.team_reference import D_FLOOR, upper_pairs
 
     tri = upper_pairs(pos.shape[0])
     rc2 = 1.0 / (r_cut * r_cut)
@@ -186,7 +184,7 @@ def _collision_force_pdist(pos, alpha, beta, r_cut, pair_mask):
 @pytest.mark.parametrize("dim", [2, 3])
 def test_fast_condensed_force_is_bit_identical_to_the_pdist_form(dim, monkeypatch):
     """The benchmark's speed-up must not change a single bit of any replica state."""
-    import dynamics.team_reference as tr
+    import refswarm.dynamics.team_reference as tr
 
     rng = np.random.default_rng(dim)
     n = 64
@@ -221,7 +219,7 @@ def test_fast_condensed_force_is_bit_identical_to_the_pdist_form(dim, monkeypatc
 
 
 def test_closing_damping_is_antisymmetric_and_acts_only_on_closing_pairs():
-    from dynamics.team_reference import closing_damping_force
+    from refswarm.dynamics.team_reference import closing_damping_force
 
     rng = np.random.default_rng(5)
     pos = rng.uniform(-3.0, 3.0, (7, 2))

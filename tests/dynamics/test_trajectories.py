@@ -2,8 +2,7 @@
 
 import numpy as np
 import pytest
-
-from dynamics.trajectories import (
+from refswarm.dynamics.trajectories import (
     Blend,
     Circle,
     Hold,

@@ -2,11 +2,11 @@
 
 from functools import cache
 
-from missions.build import Overrides, build
-from missions.loader import load
-from missions.rundir import LIBRARY
-from missions.runner import run
-from missions.scoring import score
+from refswarm.missions.build import Overrides, build
+from refswarm.missions.loader import load
+from refswarm.missions.rundir import LIBRARY
+from refswarm.missions.runner import run
+from refswarm.missions.scoring import score
 
 NO_OVERRIDES = Overrides()
 

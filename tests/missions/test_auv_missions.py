@@ -2,7 +2,8 @@
 vehicles, ~1-2 min each) are measured with ``refswarm run``; here the first 30 s of the
 target-detection mission (formation, detection and the decision to investigate)."""
 
-from missions.build import Overrides
+from refswarm.missions.build import Overrides
+
 from tests.missions.conftest import run_bundled
 
 

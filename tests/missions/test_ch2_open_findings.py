@@ -5,7 +5,7 @@ recorded in ``benchmarks/results/ch2_open_search.csv``; the summary is
 ``benchmarks/results/ch2_open_findings.md``) is re-run by
 ``benchmarks/ch2_open_reproductions.py``; the finalists at the reference step h = 1e-3 are in
 ``benchmarks/results/ch2_open_finalists_h1e-3.txt``.  The tests below use the real closed loop
-(``missions.reproduce.ch2_setups``) at h = 2e-3 and shortened horizons to fit the time budget.
+(``refswarm.missions.reproduce.ch2_setups``) at h = 2e-3 and shortened horizons to fit the time budget.
 For these four configurations the 2e-3 screens and the 1e-3 finalists agree to 2-3 digits
 (the comments quote the values) and the asserted bounds hold with margin at both steps.  They fix the *finding*, so a change of the controller that overturns it fails a
 test on purpose.
@@ -34,10 +34,9 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
-
-from agents.control.compensator import AdaptiveCompensator, CompensatorInitial
-from missions.reproduce import ch2_setups as S
-from missions.reproduce.ch2 import spacecraft_run
+from refswarm.agents.control.compensator import AdaptiveCompensator, CompensatorInitial
+from refswarm.missions.reproduce import ch2_setups as S
+from refswarm.missions.reproduce.ch2 import spacecraft_run
 
 W = np.pi / 5.0
 H = 2e-3

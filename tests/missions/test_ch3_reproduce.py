@@ -5,9 +5,8 @@ import json
 
 import numpy as np
 import pytest
-
-from missions.reproduce import ch3
-from missions.reproduce.registry import CHAPTER_MODULES
+from refswarm.missions.reproduce import ch3
+from refswarm.missions.reproduce.registry import CHAPTER_MODULES
 
 EXAMPLE_COLUMNS = ["t", "phi", "theta", "psi", "z", "phi_r", "theta_r", "psi_r", "z_r"] + [
     "phi_d",
@@ -57,7 +56,7 @@ def position(tmp_path_factory):
 
 
 def test_registered():
-    assert "missions.reproduce.ch3" in CHAPTER_MODULES
+    assert "refswarm.missions.reproduce.ch3" in CHAPTER_MODULES
     assert set(ch3.EXAMPLES) == {"ch3-quadrotor", "ch3-quadrotor-known", "ch3-quadrotor-position"}
 
 

@@ -3,8 +3,8 @@
 import subprocess
 import sys
 
-from missions.cli import EXIT_BAD_INPUT, main
-from missions.reproduce.registry import examples
+from refswarm.missions.cli import EXIT_BAD_INPUT, main
+from refswarm.missions.reproduce.registry import examples
 
 CH2_NAMES = [
     "ch2-lienard-regulation",
@@ -33,7 +33,7 @@ def test_unknown_name_exits_2_with_the_list(capsys):
 
 def test_bad_arguments_exit_2_without_traceback():
     proc = subprocess.run(
-        [sys.executable, "-m", "missions.cli", "reproduce", "--bogus"],
+        [sys.executable, "-m", "refswarm", "reproduce", "--bogus"],
         capture_output=True,
         text=True,
         timeout=60,

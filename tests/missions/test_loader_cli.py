@@ -6,11 +6,10 @@ import sys
 from pathlib import Path
 
 import pytest
-
-from missions.build import build
-from missions.cli import main
-from missions.loader import MissionError, parse
-from missions.rundir import bundled
+from refswarm.missions.build import build
+from refswarm.missions.cli import main
+from refswarm.missions.loader import MissionError, parse
+from refswarm.missions.rundir import bundled
 
 GOOD = """\
 name: tiny
@@ -113,7 +112,7 @@ def test_run_writes_the_run_directory(tmp_path):
         [
             sys.executable,
             "-m",
-            "missions.cli",
+            "refswarm",
             "run",
             str(mission),
             "--out",

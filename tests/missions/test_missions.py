@@ -4,10 +4,10 @@ import json
 
 import numpy as np
 import pytest
+from refswarm.comms.messages import Codec, Decision
+from refswarm.missions.build import Overrides
+from refswarm.missions.scoring import METRIC_KEYS, WALL_CLOCK_KEYS
 
-from comms.messages import Codec, Decision
-from missions.build import Overrides
-from missions.scoring import METRIC_KEYS, WALL_CLOCK_KEYS
 from tests.missions.conftest import run_bundled
 
 IDEAL = [
@@ -73,7 +73,7 @@ def test_target_detection_identifies_and_regroups():
     inv = decs[0]["vehicles"]
     assert len(inv) == 2
     # the two sent are the two whose canonical references were closest at the stamp
-    from missions.scoring import canonical
+    from refswarm.missions.scoring import canonical
 
     canon, _ = canonical(result)
     X = canon.state_at(decs[0]["stamp_tick"])[:, :2]
@@ -94,11 +94,11 @@ def test_survey_long_loses_a_vehicle_and_keeps_agreeing():
 
 def test_same_seed_gives_the_same_score():
     a = run_bundled("formation-delay")[0]
-    from missions.build import build
-    from missions.loader import load
-    from missions.rundir import LIBRARY
-    from missions.runner import run
-    from missions.scoring import score
+    from refswarm.missions.build import build
+    from refswarm.missions.loader import load
+    from refswarm.missions.rundir import LIBRARY
+    from refswarm.missions.runner import run
+    from refswarm.missions.scoring import score
 
     path = LIBRARY / "formation-delay.yaml"
     mission, lines, _ = load(path)
@@ -127,11 +127,11 @@ def test_heavy_loss_and_delay_still_deliver_every_decision():
 
 
 def test_forged_and_malformed_decisions_are_rejected_and_counted():
-    from missions.build import build
-    from missions.loader import load
-    from missions.rundir import LIBRARY
-    from missions.runner import run
-    from missions.scoring import score
+    from refswarm.missions.build import build
+    from refswarm.missions.loader import load
+    from refswarm.missions.rundir import LIBRARY
+    from refswarm.missions.runner import run
+    from refswarm.missions.scoring import score
 
     path = LIBRARY / "formation-delay.yaml"
     mission, lines, _ = load(path)

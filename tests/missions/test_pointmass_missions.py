@@ -1,8 +1,8 @@
 """Point-mass variants: Theorem 2.4.1 vehicles tracking their own team references."""
 
 import pytest
+from refswarm.missions.build import Overrides
 
-from missions.build import Overrides
 from tests.missions.conftest import run_bundled
 
 
@@ -22,11 +22,11 @@ def test_pointmass_variant_passes(name):
 
 def _two_groups_pointmass_unlimited(duration_s: float):
     """collision-two-groups-pointmass with the dissertation's unlimited reference."""
-    from missions.build import build
-    from missions.loader import load
-    from missions.rundir import LIBRARY
-    from missions.runner import run
-    from missions.scoring import score
+    from refswarm.missions.build import build
+    from refswarm.missions.loader import load
+    from refswarm.missions.rundir import LIBRARY
+    from refswarm.missions.runner import run
+    from refswarm.missions.scoring import score
 
     mission, lines, _ = load(LIBRARY / "collision-two-groups-pointmass.yaml")
     mission.reference.accel_max = None
@@ -48,8 +48,7 @@ def test_two_groups_pointmass_finding():
     assert m["min_separation_m"] < 0.5
     assert m["saturation_violations"] == 0 and m["replicas_bit_identical"] is True
     import numpy as np
-
-    from missions.scoring import canonical
+    from refswarm.missions.scoring import canonical
 
     canon, _ = canonical(result)
     hist = canon._hist[: result.scenario.n_ticks + 1]
@@ -72,8 +71,7 @@ def test_two_groups_pointmass_limited_reference_passes():
     assert m["tracking_rms_m"] <= 0.05  # measured 0.016: the limited reference is flyable
     assert m["min_separation_m"] >= 0.8  # measured 0.91
     import numpy as np
-
-    from missions.scoring import canonical
+    from refswarm.missions.scoring import canonical
 
     canon, _ = canonical(result)
     hist = canon._hist[: result.scenario.n_ticks + 1]
@@ -88,11 +86,11 @@ def test_two_groups_limited_reference_finding():
     vehicle (about 3 m of braking), so the references themselves collide.  The limit alone
     does not fix collision-two-groups-pointmass; it needs an anticipatory (velocity-aware)
     avoidance term, not built here."""
-    from missions.build import build
-    from missions.loader import load
-    from missions.rundir import LIBRARY
-    from missions.runner import run
-    from missions.scoring import score
+    from refswarm.missions.build import build
+    from refswarm.missions.loader import load
+    from refswarm.missions.rundir import LIBRARY
+    from refswarm.missions.runner import run
+    from refswarm.missions.scoring import score
 
     mission, lines, _ = load(LIBRARY / "collision-two-groups.yaml")
     mission.reference.accel_max = 2.0

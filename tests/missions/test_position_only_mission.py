@@ -8,7 +8,8 @@ criterion (``refswarm run target-detection-position-only``: tracking RMS 0.060 m
 
 from __future__ import annotations
 
-from missions.build import Overrides
+from refswarm.missions.build import Overrides
+
 from tests.missions.conftest import run_bundled
 
 

@@ -3,9 +3,14 @@ reproduction achieves (the spec prototype's values in brackets where they differ
 
 import numpy as np
 import pytest
-
-from missions.reproduce import ch2_setups as setups
-from missions.reproduce.ch2 import lienard_run, run_metrics, scalar_run, simulate, spacecraft_run
+from refswarm.missions.reproduce import ch2_setups as setups
+from refswarm.missions.reproduce.ch2 import (
+    lienard_run,
+    run_metrics,
+    scalar_run,
+    simulate,
+    spacecraft_run,
+)
 
 TOL = 1e-9
 

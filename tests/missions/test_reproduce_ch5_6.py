@@ -5,7 +5,7 @@ through their setups in tests/agents/control/test_marine_laws.py; the full repro
 import csv
 import json
 
-from missions.reproduce.registry import examples, reproduce
+from refswarm.missions.reproduce.registry import examples, reproduce
 
 NAMES = (
     "ch5-internal-dynamics",

@@ -1,6 +1,6 @@
 """The Chapters 7-9 reproduction names are registered (the full runs are ``refswarm reproduce``)."""
 
-from missions.reproduce.registry import examples
+from refswarm.missions.reproduce.registry import examples
 
 NAMES = (
     "ch7-ex1", "ch7-ex2", "ch7-ex3", "ch7-quantized", "ch8-ex1",

@@ -5,8 +5,7 @@ import csv
 import json
 
 import pytest
-
-from missions.reproduce.registry import examples, reproduce
+from refswarm.missions.reproduce.registry import examples, reproduce
 
 EXPECTED_COLUMNS = {
     "ch2-lienard-regulation": ["t", "x1", "x2", "xr1", "xr2", "u1", "du1", "t_b", "x1_b"],

@@ -1,11 +1,10 @@
 """Smaller scenarios: vehicle loss and re-forming (spec §3.4), 3-D teams, replica checksums."""
 
 import numpy as np
-
-from missions.build import build
-from missions.loader import parse
-from missions.runner import run
-from missions.scoring import score
+from refswarm.missions.build import build
+from refswarm.missions.loader import parse
+from refswarm.missions.runner import run
+from refswarm.missions.scoring import score
 
 LOSS = """\
 name: loss
@@ -90,7 +89,7 @@ def test_lead_time_stamps_in_the_future_so_no_replay_is_needed():
 def test_ablation_without_time_stamps_leaves_the_replicas_disagreeing():
     """Spec §5 (diagnostic): applying the 5 s-late order at receipt instead of at its stamp
     lengthens the window and leaves a permanent discrepancy (spec: 1.4 cm at 40 s)."""
-    from missions.rundir import LIBRARY
+    from refswarm.missions.rundir import LIBRARY
 
     text = (LIBRARY / "formation-delay.yaml").read_text()
     with_stamp, _ = _run(text)

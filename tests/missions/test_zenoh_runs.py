@@ -18,13 +18,14 @@ import pytest
 
 pytest.importorskip("zenoh")
 
-from comms.messages import Codec, Decision  # noqa: E402
-from comms.zenoh_session import ZenohBus  # noqa: E402
-from comms.zenoh_transport import make_frame  # noqa: E402
-from missions.build import Overrides  # noqa: E402
-from missions.launcher import LaunchError, LaunchOptions, run_processes  # noqa: E402
-from missions.rundir import LIBRARY, bundled  # noqa: E402
-from missions.scoring import WALL_CLOCK_KEYS, score  # noqa: E402
+from refswarm.comms.messages import Codec, Decision  # noqa: E402
+from refswarm.comms.zenoh_session import ZenohBus  # noqa: E402
+from refswarm.comms.zenoh_transport import make_frame  # noqa: E402
+from refswarm.missions.build import Overrides  # noqa: E402
+from refswarm.missions.launcher import LaunchError, LaunchOptions, run_processes  # noqa: E402
+from refswarm.missions.rundir import LIBRARY, bundled  # noqa: E402
+from refswarm.missions.scoring import WALL_CLOCK_KEYS, score  # noqa: E402
+
 from tests.missions.conftest import run_bundled  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -68,9 +69,9 @@ def strip(sc):
 
 
 def _inproc(name, ov):
-    from missions.build import build
-    from missions.loader import load
-    from missions.runner import run
+    from refswarm.missions.build import build
+    from refswarm.missions.loader import load
+    from refswarm.missions.runner import run
 
     path = LIBRARY / f"{name}.yaml"
     mission, lines, _ = load(path)
@@ -180,13 +181,13 @@ def test_the_master_killed_hands_authority_to_the_lowest_live_id(tmp_path):
 def test_inproc_hand_over_gives_the_same_rule():
     """The hand-over rule is the vehicles' own (agents/), so the in-process run of a
     scheduled Master failure hands over the same way."""
-    from missions.build import build
-    from missions.loader import load
-    from missions.runner import run
+    from refswarm.missions.build import build
+    from refswarm.missions.loader import load
+    from refswarm.missions.runner import run
 
     path = LIBRARY / "target-detection.yaml"
     mission, lines, _ = load(path)
-    from missions.schema import FailureSpec
+    from refswarm.missions.schema import FailureSpec
 
     mission = mission.model_copy(update={"failures": [FailureSpec(vehicle=1, at_s=3.0)]})
     scn = build(mission, lines, str(path), Overrides(duration_s=8.0))
@@ -220,7 +221,7 @@ def test_a_foreign_session_gets_nothing_applied_and_each_rejection_is_counted(tm
             bus.put("team/1", fake, attachment=make_frame(b"y" * 32, 1, 10**6, k, fake))
             bus.put("team/1", b"\x44\x00garbage")  # no frame at all
 
-    from comms.zenoh_session import EmbeddedRouter
+    from refswarm.comms.zenoh_session import EmbeddedRouter
 
     with EmbeddedRouter() as router:
         state["endpoint"] = router.endpoint
@@ -242,9 +243,9 @@ def test_a_foreign_session_gets_nothing_applied_and_each_rejection_is_counted(tm
     assert m["rejected_replayed"] == 3  # the recorded sample's sender does not count itself
     assert m["rejected_forged"] == 4 and m["rejected_malformed"] == 4
     assert all(d["seq"] != 99 for d in log["decisions"])
-    from missions.build import build
-    from missions.loader import load
-    from missions.runner import run
+    from refswarm.missions.build import build
+    from refswarm.missions.loader import load
+    from refswarm.missions.runner import run
 
     path = LIBRARY / "target-detection.yaml"
     mission, lines, _ = load(path)
@@ -259,7 +260,7 @@ def test_a_foreign_session_gets_nothing_applied_and_each_rejection_is_counted(tm
 def test_a_vehicle_started_by_hand_joins_the_team(tmp_path):
     """``refswarm vehicle`` with the documented arguments (as on another machine) takes the
     place of vehicle 4: same score as in-process."""
-    from comms.zenoh_session import EmbeddedRouter
+    from refswarm.comms.zenoh_session import EmbeddedRouter
 
     key = bytes(range(32))
     ov = Overrides(duration_s=5.0)
@@ -268,7 +269,7 @@ def test_a_vehicle_started_by_hand_joins_the_team(tmp_path):
         cmd = [
             sys.executable,
             "-m",
-            "missions.cli",
+            "refswarm",
             "vehicle",
             str(LIBRARY / "target-detection.yaml"),
         ]
@@ -305,7 +306,7 @@ def test_sigint_of_refswarm_run_stops_every_process_within_2_s(tmp_path):
     out = tmp_path / "run"
     env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "missions.cli", "run", "target-detection", "--quiet"]
+        [sys.executable, "-m", "refswarm", "run", "target-detection", "--quiet"]
         + ["--out", str(out)],
         env=env,
         stdout=subprocess.PIPE,
@@ -360,7 +361,7 @@ def _zombie(pid: int) -> bool:
 
 
 def test_cli_run_defaults_to_zenoh():
-    from missions.cli import build_parser
+    from refswarm.missions.cli import build_parser
 
     args = build_parser().parse_args(["run", "target-detection"])
     assert args.transport == "zenoh" and not args.realtime and args.zenoh_connect is None

@@ -19,10 +19,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from agents.control.observers.aivsde import Aivsde, AivsdeGains
-from agents.control.observers.prediction_observer import MeasuredModel, ObserverDesign, _square
-from agents.control.observers.riccati import lyapunov
+from refswarm.agents.control.observers.aivsde import Aivsde, AivsdeGains
+from refswarm.agents.control.observers.prediction_observer import (
+    MeasuredModel,
+    ObserverDesign,
+    _square,
+)
+from refswarm.agents.control.observers.riccati import lyapunov
 
 Reference = Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]
 

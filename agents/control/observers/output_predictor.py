@@ -18,11 +18,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from agents.control.observers.aivsde import Aivsde, AivsdeGains
-from agents.control.observers.output_feedback import Reference, TrackingDesign
-from agents.control.observers.prediction_observer import _square
-from agents.control.observers.riccati import bound_lambda, riccati_like
+from refswarm.agents.control.observers.aivsde import Aivsde, AivsdeGains
+from refswarm.agents.control.observers.output_feedback import Reference, TrackingDesign
+from refswarm.agents.control.observers.prediction_observer import _square
+from refswarm.agents.control.observers.riccati import bound_lambda, riccati_like
 
 Fn = Callable[[np.ndarray, np.ndarray, float], np.ndarray]
 

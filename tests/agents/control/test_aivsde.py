@@ -6,9 +6,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
-from agents.control.observers.aivsde import Aivsde, AivsdeGains
-from dynamics.integrate import simulate
+from refswarm.agents.control.observers.aivsde import Aivsde, AivsdeGains
+from refswarm.dynamics.integrate import simulate
 
 G = AivsdeGains(k1=10.0, k2=20.0, kb=10.0, alpha_r=0.0, mu=1.0, kr0=145.0)
 

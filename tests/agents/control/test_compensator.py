@@ -2,10 +2,9 @@
 
 import numpy as np
 import pytest
-
-from agents.control.compensator import ThetaRSingular
-from missions.reproduce import ch2_setups as setups
-from missions.reproduce.ch2 import lienard_run
+from refswarm.agents.control.compensator import ThetaRSingular
+from refswarm.missions.reproduce import ch2_setups as setups
+from refswarm.missions.reproduce.ch2 import lienard_run
 
 RNG = np.random.default_rng(20090101)
 

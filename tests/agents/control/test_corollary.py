@@ -2,10 +2,9 @@
 combined with the Theorem 2.4.1 limits (an extension the dissertation does not state)."""
 
 import numpy as np
-
-from agents.control.derivative_estimator import DerivativeEstimatorGains, estimator_rates
-from missions.reproduce import ch2_setups as setups
-from missions.reproduce.ch2 import run_metrics, simulate
+from refswarm.agents.control.derivative_estimator import DerivativeEstimatorGains, estimator_rates
+from refswarm.missions.reproduce import ch2_setups as setups
+from refswarm.missions.reproduce.ch2 import run_metrics, simulate
 
 
 def test_estimator_follows_a_signal_and_its_derivative():

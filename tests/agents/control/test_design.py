@@ -2,15 +2,14 @@
 
 import numpy as np
 import pytest
-
-from agents.control.compensator import (
+from refswarm.agents.control.compensator import (
     AdaptiveCompensator,
     CompensatorDesign,
     CompensatorInitial,
     CompensatorLimits,
 )
-from agents.control.design import DesignError, ReferenceModel, care_residual, lqr_gain
-from missions.reproduce.ch2_setups import SPACECRAFT_AR
+from refswarm.agents.control.design import DesignError, ReferenceModel, care_residual, lqr_gain
+from refswarm.missions.reproduce.ch2_setups import SPACECRAFT_AR
 
 EXAMPLES = {
     "2.5.1": (np.array([[0.0, 1.0], [-4.0, -1.6]]), np.array([[0.0], [4.0]]), np.eye(2), np.eye(1)),

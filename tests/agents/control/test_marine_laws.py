@@ -9,11 +9,10 @@ import math
 
 import numpy as np
 import pytest
-
-from agents.control.marine_common import ReferenceParams, geometry, phi2
-from agents.marine_loop import CirclePath
-from dynamics.marine import MarineVehicle, squid2
-from missions.reproduce.ch5_6 import (
+from refswarm.agents.control.marine_common import ReferenceParams, geometry, phi2
+from refswarm.agents.marine_loop import CirclePath
+from refswarm.dynamics.marine import MarineVehicle, squid2
+from refswarm.missions.reproduce.ch5_6 import (
     H_DIRECT,
     H,
     _columns,

@@ -3,9 +3,8 @@
 import math
 
 import numpy as np
-
-from agents.control.marine_neural import NeuralGains, NeuralMRAC, run_neural
-from dynamics.marine import FullyActuatedVehicle, l_matrix, mass_matrix, squid2
+from refswarm.agents.control.marine_neural import NeuralGains, NeuralMRAC, run_neural
+from refswarm.dynamics.marine import FullyActuatedVehicle, l_matrix, mass_matrix, squid2
 
 
 def _circle(t):

@@ -11,8 +11,7 @@ import math
 
 import numpy as np
 import pytest
-
-from agents.control.mu_modification import (
+from refswarm.agents.control.mu_modification import (
     MuModController,
     MuModInitial,
     RateLimitedActuator,
@@ -20,8 +19,8 @@ from agents.control.mu_modification import (
     ideal_parameters,
     mu_modified_command,
 )
-from dynamics.scalar_plant import ScalarPlant
-from missions.reproduce.ch2_mu import U_MAX, run_mu_modification
+from refswarm.dynamics.scalar_plant import ScalarPlant
+from refswarm.missions.reproduce.ch2_mu import U_MAX, run_mu_modification
 
 
 @pytest.fixture(scope="module")

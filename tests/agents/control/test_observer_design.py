@@ -6,19 +6,18 @@ import math
 
 import numpy as np
 import pytest
-from scipy.optimize import minimize
-
-from agents.control.observers.output_feedback import TrackingDesign
-from agents.control.observers.riccati import (
+from refswarm.agents.control.observers.output_feedback import TrackingDesign
+from refswarm.agents.control.observers.riccati import (
     RiccatiError,
     bound_lambda,
     lyapunov,
     residual,
     riccati_like,
 )
-from dynamics import helicopter3dof as heli
-from dynamics.nonaffine_examples import Oscillator, ThreeStateInput
-from missions.reproduce import ch7_9_setups as S
+from refswarm.dynamics import helicopter3dof as heli
+from refswarm.dynamics.nonaffine_examples import Oscillator, ThreeStateInput
+from refswarm.missions.reproduce import ch7_9_setups as S
+from scipy.optimize import minimize
 
 # (A, Sigma, Q) -> (P_min, P_max): every "Computed" entry of spec section 5 (AC-5).
 TABLE = [

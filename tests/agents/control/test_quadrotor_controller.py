@@ -2,9 +2,7 @@
 
 import numpy as np
 import pytest
-from scipy.linalg import expm
-
-from agents.control.quadrotor import (
+from refswarm.agents.control.quadrotor import (
     PI,
     QuadrotorController,
     QuadrotorControllerDesign,
@@ -17,8 +15,9 @@ from agents.control.quadrotor import (
     script_b,
     theta_star,
 )
-from dynamics.quadrotor import Quadrotor, QuadrotorParams
-from missions.reproduce.ch3_setups import desired
+from refswarm.dynamics.quadrotor import Quadrotor, QuadrotorParams
+from refswarm.missions.reproduce.ch3_setups import desired
+from scipy.linalg import expm
 
 
 @pytest.mark.parametrize("conv,ksz", [("L", 0.1), ("P", -0.1)])
@@ -210,8 +209,8 @@ def test_design_validation_and_singularity_guard():
 def test_conventions_give_the_same_attitude_scenario_a():
     """Spec §5.4: with known parameters, P (k_sz = -0.1) and L (k_sz = 1) fly the attitude of
     L (k_sz = 0.1) to 0.001 deg; the altitude differs by at most 0.025 m."""
-    from dynamics.integrate import simulate
-    from missions.reproduce.ch3_setups import example_loop
+    from refswarm.dynamics.integrate import simulate
+    from refswarm.missions.reproduce.ch3_setups import example_loop
 
     runs = {}
     for conv, ksz in (("L", 0.1), ("P", -0.1), ("L", 1.0)):
@@ -226,9 +225,8 @@ def test_conventions_give_the_same_attitude_scenario_a():
 
 def test_scenario_b_with_perturbed_initial_estimates():
     """Theta(0) = (0.8 Theta_1^*, 1.2 Theta_2^*): spec §5.4 observed 0.086 deg / 0.037 m."""
+    from refswarm.missions.reproduce.ch3_setups import example_loop
     from scipy.integrate import solve_ivp
-
-    from missions.reproduce.ch3_setups import example_loop
 
     loop = example_loop(True, theta_scale=(0.8, 1.2))
     t = np.linspace(0.0, 3.0, 301)
@@ -253,9 +251,8 @@ def test_scenario_b_estimates_bounded_over_60_s():
     Section 3.4 example (Scenario B, RK45) the estimates drift slowly and stay bounded, and the
     tracking errors stay at their 10 s level.  (Fixed-step RK4 at 1 ms diverges at t = 14 s
     here: the adaptive mode stiffens slowly; RK45's work per second grows about 35 % in 60 s.)"""
+    from refswarm.missions.reproduce.ch3_setups import example_loop
     from scipy.integrate import solve_ivp
-
-    from missions.reproduce.ch3_setups import example_loop
 
     loop = example_loop(True)
     t = np.linspace(0.0, 60.0, 1201)

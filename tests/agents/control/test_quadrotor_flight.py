@@ -4,16 +4,15 @@ import math
 
 import numpy as np
 import pytest
-
-from agents.control.position import PositionLoopGains, attitude_targets
-from agents.quadrotor_flight import (
+from refswarm.agents.control.position import PositionLoopGains, attitude_targets
+from refswarm.agents.quadrotor_flight import (
     FlyableQuadrotor,
     PwmLimits,
     Setpoint,
     flyable_configuration,
 )
-from dynamics.integrate import SimulationDiverged
-from dynamics.quadrotor import Quadrotor, QuadrotorParams, hover_state, perturbed
+from refswarm.dynamics.integrate import SimulationDiverged
+from refswarm.dynamics.quadrotor import Quadrotor, QuadrotorParams, hover_state, perturbed
 
 NOMINAL = QuadrotorParams(convention="P")
 TRUTH = perturbed(NOMINAL)  # +30 % mass, -20 % inertia

@@ -3,8 +3,12 @@
 import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
-
-from agents.control.saturation import clip_amplitude, limit_rate, reshape_reference, sigma_star
+from refswarm.agents.control.saturation import (
+    clip_amplitude,
+    limit_rate,
+    reshape_reference,
+    sigma_star,
+)
 
 
 def test_sigma_star_table():

@@ -1,10 +1,9 @@
 """Theorem 2.2.2 (static adaptive law) on the Lienard plant of Example 2.5.1."""
 
 import numpy as np
-
-from agents.closed_loop import ClosedLoop
-from agents.control.static_mrac import StaticAdaptiveLaw
-from missions.reproduce import ch2_setups as setups
+from refswarm.agents.closed_loop import ClosedLoop
+from refswarm.agents.control.static_mrac import StaticAdaptiveLaw
+from refswarm.missions.reproduce import ch2_setups as setups
 
 
 def _law(case):
