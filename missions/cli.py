@@ -16,7 +16,9 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from refswarm.missions.reproduce.registry import examples, reproduce
+    from refswarm.missions.reproduce.registry import examples
+
+    from refswarm.api import reproduce as api_reproduce
 
     table = examples()
     if args.list or not args.name:
@@ -29,7 +31,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             print(f"  {name}", file=sys.stderr)
         return EXIT_BAD_INPUT
     out = Path(args.out) if args.out else Path("runs") / args.name
-    metrics = reproduce(args.name, out)
+    metrics = api_reproduce(args.name, out)
     print(f"{args.name}: wrote {out}/ (figure.png, trajectory.csv, metrics.json)")
     for key in sorted(metrics):
         val = metrics[key]
@@ -41,7 +43,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from refswarm.missions.build import Overrides
     from refswarm.missions.loader import MissionError
-    from refswarm.missions.rundir import resolve, run_mission
+    from refswarm.missions.rundir import default_out, resolve
 
     mavlink = args.mavlink or args.stream_setpoints
     if args.transport == "inproc" and mavlink:
@@ -103,17 +105,29 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
             try:
                 mission = load(path)[0]
-                seed = mission.seed if args.seed is None else args.seed
-                out_dir = Path(args.out) if args.out else Path("runs") / f"{mission.name}-s{seed}"
+                out_dir = Path(args.out) if args.out else default_out(mission, ov)
                 launch.extra_args = vehicle_arguments(args, mission, out_dir)
             except ValueError as exc:
                 print(f"refswarm run: {exc}", file=sys.stderr)
                 return EXIT_BAD_INPUT
     try:
-        if args.quiet:
-            sc, out, _ = run_mission(path, args.out, ov, transport=args.transport, launch=launch)
-        else:
-            sc, out = _run_with_progress(path, args.out, ov, args.transport, launch)
+        from refswarm.api import load_mission, run_mission
+
+        mission = load_mission(path)
+        out_dir = Path(args.out) if args.out else default_out(mission, ov)
+        res = run_mission(
+            mission,
+            seed=ov.seed,
+            delay=ov.delay_s,
+            jitter=ov.jitter_s,
+            loss=ov.loss,
+            duration=ov.duration_s,
+            transport=args.transport,
+            out=out_dir,
+            progress=not args.quiet,
+            launch=launch,
+        )
+        sc, out = res.score, res.out
     except MissionError as exc:
         print(f"refswarm: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -142,49 +156,6 @@ def _launch_error():
     from refswarm.missions.launcher import LaunchError
 
     return LaunchError
-
-
-def _run_with_progress(path, out, ov, transport="inproc", launch=None):
-    from refswarm.missions.rundir import run_mission
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-    with Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        TextColumn("{task.fields[info]}"),
-        TimeElapsedColumn(),
-        transient=False,
-    ) as bar:
-        task = bar.add_task(Path(path).stem, total=1.0, info="")
-
-        def progress_zenoh(k, n, wall, info):
-            t = k * dt[0]
-            bar.update(
-                task,
-                completed=k / max(n, 1),
-                info=f"t={t:6.1f}/{n * dt[0]:.0f} s  x{t / max(wall, 1e-9):5.1f} RT"
-                f"  {info['published']} team messages",
-            )
-
-        from refswarm.missions.loader import load
-
-        dt = [load(path)[0].dt_ref]
-
-        def progress(scn, k, wall):
-            t = k * scn.plan.dt
-            decisions = len({d.key for v in scn.vehicles for d in v.replica.log})
-            bar.update(
-                task,
-                completed=k / scn.n_ticks,
-                info=f"t={t:6.1f}/{scn.n_ticks * scn.plan.dt:.0f} s  x{t / max(wall, 1e-9):5.1f} RT"
-                f"  decisions {decisions}  {scn.transport.stats.bytes} B",
-            )
-
-        hook = progress_zenoh if transport == "zenoh" else progress
-        sc, out_dir, _ = run_mission(
-            path, out, ov, progress=hook, transport=transport, launch=launch
-        )
-    return sc, out_dir
 
 
 def _cmd_vehicle(args: argparse.Namespace) -> int:

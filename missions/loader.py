@@ -6,6 +6,7 @@ the line comes from the YAML node marks of the offending field (or its closest p
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
@@ -15,6 +16,15 @@ from refswarm.missions.schema import Mission
 
 class MissionError(ValueError):
     """A mission file that cannot be used (message names file, line and field)."""
+
+
+@dataclass(frozen=True)
+class MissionOrigin:
+    """Where a validated mission came from: its source name, exact text and field lines."""
+
+    source: str
+    text: str
+    lines: dict
 
 
 def _construct(node, path: tuple, lines: dict) -> object:
@@ -101,6 +111,7 @@ def parse(text: str, source: str = "<mission>") -> tuple[Mission, dict]:
         raise MissionError(
             f"{source}:{line_of(lines, data_loc)}: field {field_name(data_loc)}: {msg}{more}"
         ) from None
+    mission._origin = MissionOrigin(source, text, lines)
     return mission, lines
 
 
@@ -120,4 +131,4 @@ def error_at(source: str, lines: dict, loc, message: str) -> MissionError:
     return MissionError(f"{source}:{line_of(lines, loc)}: field {field_name(loc)}: {message}")
 
 
-__all__ = ["MissionError", "error_at", "field_name", "line_of", "load", "parse"]
+__all__ = ["MissionError", "MissionOrigin", "error_at", "field_name", "line_of", "load", "parse"]

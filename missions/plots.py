@@ -17,7 +17,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from refswarm.missions.reproduce.output import figure
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from refswarm.missions.runner import RunResult
 
 
@@ -36,7 +37,12 @@ def panel_bounds(ticks: np.ndarray, stamps: list[int], n_ticks: int) -> list[tup
 
 def plot_run(result: RunResult, path: Path, decisions: list[dict]) -> Path:
     """Write ``path`` (PNG) for a finished run."""
-    plt = figure()
+    run_figure(result, decisions).savefig(path, dpi=110)
+    return path
+
+
+def run_figure(result: RunResult, decisions: list[dict]) -> Figure:
+    """The run's figure (a matplotlib :class:`~matplotlib.figure.Figure`, no pyplot state)."""
     scn = result.scenario
     rec = result.recorder
     d = scn.plan.dim
@@ -67,7 +73,8 @@ def plot_run(result: RunResult, path: Path, decisions: list[dict]) -> Path:
     if hi[1] - lo[1] > 3.0 * (hi[0] - lo[0]):  # a wide area (survey): one panel
         panels = [(0, len(ticks) - 1)]
         size = (13.0, 13.0 * (hi[0] - lo[0]) / (hi[1] - lo[1]) + 2.0)
-    fig, axes = plt.subplots(1, len(panels), figsize=size, squeeze=False)
+    fig = Figure(figsize=size)
+    axes = fig.subplots(1, len(panels), squeeze=False)
     dt = scn.plan.dt
     for ax, (i0, i1) in zip(axes[0], panels, strict=True):
         seg = slice(i0, i1 + 1)
@@ -118,25 +125,23 @@ def plot_run(result: RunResult, path: Path, decisions: list[dict]) -> Path:
         ax.set_title(f"t = {ticks[i0] * dt:.1f}-{ticks[i1] * dt:.1f} s", fontsize=9)
         ax.grid(True, lw=0.3)
     handles = [
-        plt.Line2D([], [], color="tab:blue", label="reference trajectories"),
-        plt.Line2D([], [], color="green", label="desired"),
-        plt.Line2D([], [], marker="o", color="red", ls="", label="reference positions"),
+        Line2D([], [], color="tab:blue", label="reference trajectories"),
+        Line2D([], [], color="green", label="desired"),
+        Line2D([], [], marker="o", color="red", ls="", label="reference positions"),
     ]
     if delayed:
         handles.append(
-            plt.Line2D([], [], color="tab:orange", ls="--", label=f"as simulated by {scn.observer}")
+            Line2D([], [], color="tab:orange", ls="--", label=f"as simulated by {scn.observer}")
         )
     if not ideal:
-        handles.append(plt.Line2D([], [], color="0.45", lw=0.6, label="actual (vehicle)"))
+        handles.append(Line2D([], [], color="0.45", lw=0.6, label="actual (vehicle)"))
     if scn.plan.obstacles.shape[0]:
-        handles.append(plt.Line2D([], [], marker="o", color="black", ls="", label="obstacles"))
+        handles.append(Line2D([], [], marker="o", color="black", ls="", label="obstacles"))
     ncol = len(handles) if len(panels) > 2 else 3
     fig.legend(handles=handles, loc="lower center", ncol=ncol, fontsize=8, frameon=False)
     fig.suptitle(f"{scn.mission.name} (seed {scn.seed})", fontsize=11)
     fig.tight_layout(rect=(0, 0.09 if ncol < len(handles) else 0.05, 1, 0.96))
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return fig
 
 
 __all__ = ["panel_bounds", "plot_run"]

@@ -9,9 +9,9 @@ loss, per link), scheduled failures and the pass criteria over the score metrics
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr
 
 Vec = Annotated[list[float], Field(min_length=2, max_length=3)]
 
@@ -225,6 +225,9 @@ class Mission(_M):
     link: LinkSpec = LinkSpec()
     failures: list[FailureSpec] = Field(default_factory=list)
     criteria: dict[str, str] = Field(default_factory=dict)
+
+    # where the model came from (file, its text and the line of every field), set by the loader
+    _origin: Any = PrivateAttr(default=None)
 
 
 def json_schema() -> dict:

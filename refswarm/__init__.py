@@ -1,4 +1,13 @@
-"""refswarm: cooperative adaptive control of unmanned-vehicle teams that barely talk."""
+"""refswarm: cooperative adaptive control of unmanned-vehicle teams that barely talk.
+
+>>> import refswarm
+>>> result = refswarm.run_mission("formation-delay", loss=0.2, duration=20)
+>>> result.passed, result.metrics["comm_bytes"]
+>>> one = result.vehicle(1)              # time, position, reference, desired, ... as arrays
+
+:func:`load_mission`, :func:`run_mission` (a :class:`RunResult`), :func:`reproduce` and
+:func:`list_reproductions`, :func:`list_missions`; :class:`MissionError` for bad missions.
+"""
 
 from __future__ import annotations
 
@@ -10,4 +19,27 @@ _here = _Path(__file__).resolve().parent
 if not (_here / "missions").is_dir() and (_here.parent / "missions" / "__init__.py").is_file():
     __path__.append(str(_here.parent))  # noqa: F821 - a package's __path__
 
+from refswarm.api import (  # noqa: E402
+    Mission,
+    MissionError,
+    RunResult,
+    list_missions,
+    list_reproductions,
+    load_mission,
+    reproduce,
+    run_mission,
+)
+
 __version__ = "0.1.0"
+
+__all__ = [
+    "Mission",
+    "MissionError",
+    "RunResult",
+    "__version__",
+    "list_missions",
+    "list_reproductions",
+    "load_mission",
+    "reproduce",
+    "run_mission",
+]
