@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import socket
 import threading
+import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -37,8 +38,15 @@ def session_config(
     connect: list[str] | tuple[str, ...] = (),
     listen: list[str] | tuple[str, ...] = (),
     lease_ms: int = DEFAULT_LEASE_MS,
+    auth: dict | None = None,
+    tls: dict | None = None,
+    extra: dict | None = None,
 ) -> dict:
-    """A strict Zenoh JSON5 configuration: explicit endpoints, multicast scouting off."""
+    """A strict Zenoh JSON5 configuration: explicit endpoints, multicast scouting off.
+
+    ``auth`` is the ``transport.auth`` block, ``tls`` the ``transport.link.tls`` block and
+    ``extra`` further top-level blocks (``access_control``) from
+    :mod:`refswarm.comms.zenoh_security`."""
     if mode not in ("router", "peer", "client"):
         raise ValueError(f"zenoh mode must be router, peer or client, got {mode!r}")
     cfg: dict = {
@@ -46,6 +54,15 @@ def session_config(
         "scouting": {"multicast": {"enabled": False}},
         "transport": {"link": {"tx": {"lease": int(lease_ms)}}},
     }
+    if auth:
+        cfg["transport"]["auth"] = auth
+    if tls:
+        cfg["transport"]["link"]["tls"] = tls
+    for name, block in (extra or {}).items():
+        if name == "transport":
+            cfg["transport"].update(block)
+        else:
+            cfg[name] = block
     if mode != "client":
         cfg["scouting"]["gossip"] = {"enabled": True}
     if connect:
@@ -86,11 +103,13 @@ class Inbox:
 
 @dataclass(frozen=True)
 class Received:
-    """One sample: key expression, payload bytes and attachment bytes (or None)."""
+    """One sample: key expression, payload bytes, attachment bytes (or None), arrival time
+    (``time.monotonic()`` in the Zenoh callback)."""
 
     key: str
     payload: bytes
     attachment: bytes | None
+    t: float = 0.0
 
 
 class ZenohBus:
@@ -104,12 +123,24 @@ class ZenohBus:
         connect: list[str] | tuple[str, ...] = (),
         listen: list[str] | tuple[str, ...] = (),
         lease_ms: int = DEFAULT_LEASE_MS,
+        credentials=None,
+        tls: dict | None = None,
     ) -> None:
+        """``credentials``: a :class:`refswarm.comms.zenoh_security.Credentials` to present
+        to a router that requires one; ``tls``: a ``transport.link.tls`` block."""
         import zenoh  # imported here: the in-process transport never needs it
+        from refswarm.comms.zenoh_security import client_auth
 
         self._zenoh = zenoh
         self.prefix = f"refswarm/{run_id}"
-        cfg = session_config(mode, connect=connect, listen=listen, lease_ms=lease_ms)
+        cfg = session_config(
+            mode,
+            connect=connect,
+            listen=listen,
+            lease_ms=lease_ms,
+            auth=client_auth(credentials),
+            tls=tls,
+        )
         self.session = zenoh.open(zenoh.Config.from_json5(json.dumps(cfg)))
         self._declared: list = []
         self._publishers: dict[str, object] = {}
@@ -147,6 +178,7 @@ class ZenohBus:
                     str(sample.key_expr),
                     sample.payload.to_bytes(),
                     None if att is None else att.to_bytes(),
+                    time.monotonic(),
                 )
             )
 
@@ -196,15 +228,25 @@ class EmbeddedRouter:
     """A router-mode Zenoh session on loopback that the team's sessions connect to.
 
     ``endpoint`` is the ``tcp/127.0.0.1:PORT`` the vehicles are told to connect to.
+    ``security`` (a :class:`refswarm.comms.zenoh_security.RouterSecurity`) turns on Zenoh's
+    user/password authentication and access control; ``tls`` is a ``transport.link.tls``
+    block for ``tls/`` endpoints.
     """
 
-    def __init__(self, endpoint: str | None = None, attempts: int = 5) -> None:
+    def __init__(
+        self,
+        endpoint: str | None = None,
+        attempts: int = 5,
+        security=None,
+        tls: dict | None = None,
+    ) -> None:
         import zenoh
 
         last: Exception | None = None
+        extra = security.config() if security is not None else None
         for _ in range(attempts):
             ep = endpoint or free_tcp_endpoint()
-            cfg = session_config("router", listen=[ep])
+            cfg = session_config("router", listen=[ep], tls=tls, extra=extra)
             try:
                 self.session = zenoh.open(zenoh.Config.from_json5(json.dumps(cfg)))
             except Exception as exc:  # noqa: BLE001 - port taken between probe and bind

@@ -251,10 +251,13 @@ class ZenohEndpoint:
             arrival = self.now + 1
         heapq.heappush(self._presence, (arrival, vid, Presence(vid, False, arrival)))
 
-    def wait_for(self, counts: dict[int, int], timeout: float = 5.0) -> bool:
-        """Block until every sender's first ``counts[sender]`` publications have arrived."""
+    def wait_for(self, counts: dict[int, int], timeout: float = 5.0, stop=None) -> bool:
+        """Block until every sender's first ``counts[sender]`` publications have arrived
+        (False after ``timeout`` seconds, or at once when the event ``stop`` is set)."""
         end = time.monotonic() + timeout
         while True:
+            if stop is not None and stop.is_set():
+                return False
             self._ingest()
             missing = [
                 s

@@ -17,13 +17,33 @@ waits until every vehicle has said ``ready`` and then drives the clock:
 * **real time**: the same messages, the clock paced by the wall clock (``to`` is the tick of
   *now*), the vehicles do not wait for each other's messages (link delay is real waiting).
 
-Faults: a vehicle whose liveliness token disappears (killed: at once; frozen: after the
-lease, about 1 s) or whose process exits is declared lost at the batch's tick; the clock stops
-waiting for it, the next ``clock`` tells the others (a presence change, as in-process), and
-its process is killed.  A scheduled failure (mission ``failures``) is reported by the vehicle
-itself in its ack.  The ground truth on ``truth/<id>`` feeds the same monitor and recorder as
-the in-process runner (:func:`refswarm.missions.runner.observe` / :func:`refswarm.missions.runner.record`), and
-the vehicles' final summaries the same scoring.
+Faults (docs/control-plane.md): a vehicle is declared lost at the batch's tick when its
+process exits (the launcher sees it at once), or when it misses the batch's deadline.  In
+lockstep a slow vehicle is waiting its turn, so the deadline adapts to load:
+
+    D = max(DEADLINE_MIN_S, DEADLINE_FACTOR * T),  T = the longer of the slowest complete
+    answer of the last RECENT_BATCHES batches and the time the other vehicles took in this one,
+
+and a locally started vehicle whose process has used CPU within the last D seconds (it is
+computing, not frozen) gets until ``answer_timeout_s``.  In ``--realtime`` the deadline is
+the stated lease :data:`REALTIME_LEASE_S`.  Liveliness tokens decide nothing (a foreign
+session can declare them).  The clock stops waiting for a lost vehicle, the next ``clock``
+tells the others (a presence change, as in-process), and its process is killed.  A scheduled
+failure (mission ``failures``) is reported by the vehicle itself in its ack.  The ground
+truth on ``truth/<id>`` feeds the same monitor and recorder as the in-process runner
+(:func:`refswarm.missions.runner.observe` / :func:`refswarm.missions.runner.record`), and the
+vehicles' final summaries the same scoring.
+
+Every control message is authenticated, bound to the run and numbered
+(:mod:`refswarm.missions.wire`); rejections are counted per channel in
+``score.json["transport"]["control_rejections"]``.  With the embedded router, Zenoh's own
+user/password authentication and access control (:mod:`refswarm.comms.zenoh_security`) refuse
+any session without the run's credentials.  The launcher beats on ``beat`` every
+:data:`refswarm.missions.vehicle_process.BEAT_S`; its vehicles leave when the beat stops.
+
+SIGINT / SIGTERM only set a flag; the run then asks every vehicle for its summary (about a
+second), stops every process and returns what it has: metrics it could not collect are
+``null`` in score.json (:func:`mark_uncollected`).
 """
 
 from __future__ import annotations
@@ -47,14 +67,62 @@ from refswarm.missions.build import Overrides, build
 from refswarm.missions.loader import load
 from refswarm.missions.records import VehicleRecord
 from refswarm.missions.runner import Monitor, Recorder, RunResult, observe, record, tail_start
-from refswarm.missions.vehicle_process import KEY_ENV, team_key
-from refswarm.missions.wire import WireError, pack, unpack, wire_key
+from refswarm.missions.vehicle_process import BEAT_S, KEY_ENV, PARENT_ENV, team_key
+from refswarm.missions.wire import ControlReceiver, ControlSender, Rejections, wire_key
 
 MAX_BATCH_S = 0.5
 #: Speculative batch (ticks) when the shortest link delay is shorter: run it with the sends
 #: held back, commit if nothing sent is due inside it, else roll back and re-run.
 SPECULATIVE_BATCH = 50
 REALTIME_BATCH_S = 0.02
+#: Lockstep deadline D = max(DEADLINE_MIN_S, DEADLINE_FACTOR * T) (see the module docstring).
+DEADLINE_MIN_S = 2.0
+DEADLINE_FACTOR = 4.0
+RECENT_BATCHES = 20
+#: --realtime: a vehicle that has not answered a clock within this lease is lost.
+REALTIME_LEASE_S = 1.0
+#: After SIGINT / SIGTERM, how long the launcher waits for the vehicles' summaries.
+INTERRUPT_COLLECT_S = 0.8
+#: ... after letting the batch under way finish for up to this long (its ground truth and
+#: the vehicles' summaries then describe the same tick).
+INTERRUPT_GRACE_S = 0.4
+#: Traffic counters of a vehicle that ran past the last tick the launcher recorded: null then.
+TRAFFIC_METRICS = (
+    "comm_bytes",
+    "comm_messages",
+    "bandwidth_saving",
+    "rejected_forged",
+    "rejected_malformed",
+    "rejected_replayed",
+    "retransmissions",
+    "acks",
+    "reports",
+    "stale_decisions",
+    "repair_give_ups",
+    "checksum_mismatches",
+)
+#: Metrics computed from the vehicles' summaries: null when a summary could not be collected.
+SUMMARY_METRICS = (
+    "vehicles_lost",
+    "decisions",
+    "decision_latency_max_s",
+    "replica_divergence_max_m",
+    "comm_bytes",
+    "comm_messages",
+    "saturation_violations",
+    "bandwidth_saving",
+    "replicas_bit_identical",
+    "decisions_undelivered",
+    "rejected_forged",
+    "rejected_malformed",
+    "rejected_replayed",
+    "retransmissions",
+    "acks",
+    "reports",
+    "stale_decisions",
+    "repair_give_ups",
+    "checksum_mismatches",
+)
 
 
 class LaunchError(RuntimeError):
@@ -69,6 +137,10 @@ class LaunchOptions:
     external: tuple[int, ...] = ()  # vehicles started by hand (not by this launcher)
     run_id: str | None = None
     key: bytes | None = None
+    #: Zenoh authentication + access control: None = on with the embedded router, off with
+    #: ``connect`` (that router's configuration decides); True with ``connect``: present the
+    #: run's credentials (a router configured by ``python -m refswarm.comms.zenoh_security``).
+    zenoh_auth: bool | None = None
     start_timeout_s: float = 60.0
     answer_timeout_s: float = 30.0
     log_dir: Path | None = None
@@ -154,6 +226,121 @@ class _Team:
                 proc.wait(5)
 
 
+class _Interrupted(Exception):
+    """Raised by the launcher's own loops (never by a signal handler) once a signal came."""
+
+
+class _Signals:
+    """SIGINT / SIGTERM set a flag; a second signal changes nothing."""
+
+    def __init__(self) -> None:
+        self.flag = threading.Event()
+        self.at = 0.0
+        self._old: dict = {}
+
+    def install(self) -> None:
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._on_signal)
+
+    def _on_signal(self, signum, frame) -> None:
+        if not self.flag.is_set():
+            self.at = time.monotonic()
+            self.flag.set()
+
+    def check(self, grace_s: float = 0.0) -> None:
+        """Raise :class:`_Interrupted` once a signal came at least ``grace_s`` ago."""
+        if self.flag.is_set() and time.monotonic() - self.at >= grace_s:
+            raise _Interrupted
+
+    def restore(self) -> None:
+        for sig, h in self._old.items():
+            signal.signal(sig, h)
+        self._old.clear()
+
+
+def _cpu_ticks(pid: int) -> int | None:
+    """User + system CPU time of a process (clock ticks), None if it is gone."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    fields = stat.rsplit(")", 1)[-1].split()
+    return int(fields[11]) + int(fields[12])
+
+
+class _Progress:
+    """When each local vehicle process last used CPU (sampled at most every 0.25 s)."""
+
+    def __init__(self, procs: dict[int, subprocess.Popen]) -> None:
+        self.procs = procs
+        self.cpu: dict[int, int | None] = {}
+        self.busy_at: dict[int, float] = {}
+        self.sampled = 0.0
+
+    def sample(self, now: float) -> None:
+        if now - self.sampled < 0.25:
+            return
+        self.sampled = now
+        for vid, proc in self.procs.items():
+            c = _cpu_ticks(proc.pid)
+            if c is not None and c != self.cpu.get(vid):
+                self.busy_at[vid] = now
+            self.cpu[vid] = c
+
+    def busy_within(self, vid: int, now: float, window: float) -> bool:
+        return vid in self.procs and now - self.busy_at.get(vid, -math.inf) <= window
+
+
+def mark_uncollected(sc: dict, log: dict, figures: dict) -> None:
+    """An interrupted run whose vehicles did not all send their summary: the metrics that
+    need every summary are unknown (``null``), never a wrong number."""
+    missing = figures.get("uncollected") or []
+    ahead = figures.get("summaries_ahead") or []
+    unknown = SUMMARY_METRICS if missing else TRAFFIC_METRICS if ahead else ()
+    for name in unknown:
+        if name in sc.get("metrics", {}):
+            sc["metrics"][name] = None
+    for name, c in sc.get("criteria", {}).items():
+        if name in unknown:
+            c["value"], c["passed"] = None, False
+    if missing:
+        log["uncollected_vehicles"] = list(missing)
+
+
+def _trim_to(record: VehicleRecord, k: int) -> bool:
+    """Cut a summary taken after tick ``k`` (an interrupted run) back to tick ``k``:
+    replica history, decisions and apply records.  False if it holds no tick ``k``."""
+    rep = record.replica
+    if rep.k > k:
+        if k < rep.k0:
+            return False
+        hist = rep.history(rep.k0, k)
+        log = [dec for dec in rep.log if dec.tick <= k]
+        record.replica = type(rep)(log, k, rep.H, rep.k0, hist, rep.stale)
+    record.issued = [dec for dec in record.issued if dec.tick <= k]
+    record.applied = [a for a in record.applied if a.received <= k]
+    return True
+
+
+def _control_figures(launcher: ControlReceiver, records: dict, alive_forged: int) -> dict:
+    """Rejected control messages per channel (``None`` where a summary is missing)."""
+    out = {ch: Rejections().as_dict() for ch in ("clock", "beat", "ack", "truth", "alive")}
+    for ch, counts in launcher.report().items():
+        out[ch] = counts
+    out["alive"]["rejected_forged"] = alive_forged
+    have = [r for r in records.values() if r.have_summary]
+    if len(have) < len(records):
+        out["clock"] = out["beat"] = None
+        return out
+    for ch in ("clock", "beat"):
+        tot = Rejections()
+        for r in have:
+            tot.add(getattr(r, "control", {}).get(ch, {}))
+        out[ch] = tot.as_dict()
+    return out
+
+
 def run_processes(
     mission_path: str | Path,
     ov: Overrides | None = None,
@@ -167,8 +354,15 @@ def run_processes(
     and transport figures for ``score.json``.  ``progress(k, n_ticks, wall_s, info)`` is
     called after each batch; ``on_started(team)`` once every vehicle is ready (tests use it
     to inject faults).  A SIGINT/SIGTERM ends the run early: the result holds what was
-    recorded, ``transport["interrupted"]`` is True, and every process started is gone.
+    recorded and collected, ``transport["interrupted"]`` is True, ``transport["uncollected"]``
+    lists the vehicles whose summary did not arrive, and every process started is gone.
     """
+    from refswarm.comms.zenoh_security import (
+        AUTH_ENV,
+        RouterSecurity,
+        credentials,
+        tls_from_env,
+    )
     from refswarm.comms.zenoh_session import EmbeddedRouter, ZenohBus
 
     ov = ov or Overrides()
@@ -199,47 +393,81 @@ def run_processes(
     team = _Team()
     interrupted = False
     router = None
+    security = None
     bus = None
-    old_handlers = {}
-
-    def on_signal(signum, frame):
-        raise KeyboardInterrupt
-
-    if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGTERM,):
-            old_handlers[sig] = signal.signal(sig, on_signal)
-    figures: dict = {"kind": "zenoh", "realtime": opts.realtime, "batch_ticks": L, "run_id": run_id}
+    beat_stop = threading.Event()
+    beat_thread = None
+    signals = _Signals()
+    signals.install()
+    auth = opts.zenoh_auth if opts.zenoh_auth is not None else not opts.connect
+    figures: dict = {
+        "kind": "zenoh",
+        "realtime": opts.realtime,
+        "batch_ticks": L,
+        "run_id": run_id,
+        "zenoh_auth": bool(auth),
+    }
     lost_at: dict[int, int] = {}
+    lost_why: dict[int, str] = {}
+    dead: set[int] = set()
     clock_stats: dict = {}
+    recv = ControlReceiver(wkey, run_id)
+    alive_seen: dict[str, int] = {}
     k = 0
     t_start = time.perf_counter()
     wall = 0.0
+    clock_tx = None
+    collecting = False
     try:
+        listen = opts.listen
+        tls = tls_from_env(listening=True) if (listen or "").startswith("tls/") else None
         if opts.connect:
             endpoint = opts.connect
         else:
+            if auth:
+                security = RouterSecurity(key, run_id, ids)
             try:
-                router = EmbeddedRouter(opts.listen)
+                router = EmbeddedRouter(listen, security=security, tls=tls)
             except RuntimeError as exc:
                 raise LaunchError(str(exc)) from None
             endpoint = router.endpoint
-            if endpoint.startswith("tcp/0.0.0.0:"):
-                endpoint = "tcp/127.0.0.1:" + endpoint.rsplit(":", 1)[1]
+            if endpoint.split("/", 1)[1].startswith("0.0.0.0:"):
+                endpoint = endpoint.split("/", 1)[0] + "/127.0.0.1:" + endpoint.rsplit(":", 1)[1]
         figures["router"] = endpoint
         try:
-            bus = ZenohBus(run_id, connect=[endpoint])
+            bus = ZenohBus(
+                run_id,
+                connect=[endpoint],
+                credentials=credentials(key, run_id, "launcher") if auth else None,
+                tls=tls_from_env(listening=False) if endpoint.startswith("tls/") else None,
+            )
         except Exception as exc:  # noqa: BLE001 - zenoh raises ZError
             raise LaunchError(
-                f"cannot connect to the Zenoh router {endpoint} (is it running?): "
+                f"cannot connect to the Zenoh router {endpoint} (is it running"
+                f"{', and does it know this run' if auth else ''}?): "
                 f"{str(exc).split('!')[0]}"
             ) from None
+        clock_tx = ControlSender(wkey, run_id, lambda b: bus.put("clock", b))
+        beat_tx = ControlSender(wkey, run_id, lambda b: bus.put("beat", b))
+
+        def beat() -> None:
+            while not beat_stop.wait(BEAT_S):
+                beat_tx.send({"type": "beat"})
+
         acks = bus.subscribe("ack/*")
         truths = acks  # one inbox: woken by either
         bus.subscribe("truth/*", acks)
         bus.watch_alive(team.on_alive)
         bus.declare_alive("launcher")
+        beat_thread = threading.Thread(target=beat, name="refswarm-beat", daemon=True)
+        beat_thread.start()
         env = dict(os.environ)
         env[KEY_ENV] = key.hex()
+        env[PARENT_ENV] = str(os.getpid())
+        if auth:
+            env[AUTH_ENV] = "1"
+        else:
+            env.pop(AUTH_ENV, None)
         env.setdefault("OPENBLAS_NUM_THREADS", "1")
         log_dir = opts.log_dir
         if log_dir is not None:
@@ -274,10 +502,26 @@ def run_processes(
             print(
                 f"refswarm: waiting for vehicles {list(opts.external)}; start each with\n  "
                 f"{KEY_ENV}=<team key> "
+                + (f"{AUTH_ENV}=1 " if auth else "")
                 + " ".join(ext).replace("--id 0", "--id <ID>")
                 + "\n  (from another machine: --connect tcp/<this host's address>:PORT)",
                 file=sys.stderr,
             )
+
+        def sender_of(item) -> int | None:
+            """The vehicle id the key names (``.../ack/<id>``), None if no team member."""
+            tail = item.key.rsplit("/", 1)[-1]
+            return int(tail) if tail.isdigit() and int(tail) in records else None
+
+        def take(item) -> tuple[str, int, dict, dict] | None:
+            channel = "truth" if "/truth/" in item.key else "ack"
+            vid = sender_of(item)
+            if vid is None:
+                recv.reject(channel, "forged")
+                return None
+            msg = recv.accept(channel, item.key, item.payload, sender=vid)
+            return None if msg is None else (channel, vid, msg[0], msg[1])
+
         # ---------------------------------------------------------------- join
         rows = {}
         samples = {}
@@ -285,6 +529,7 @@ def run_processes(
         ready: set[int] = set()
         deadline = time.monotonic() + opts.start_timeout_s
         while len(ready) < len(ids):
+            signals.check()
             for vid, proc in team.procs.items():
                 if vid not in ready and proc.poll() is not None:
                     tail = team.log_tail(vid)
@@ -300,15 +545,18 @@ def run_processes(
                 )
             acks.wait(0.1)
             for item in acks.drain():
-                try:
-                    head, arr = unpack(wkey, item.payload)
-                except WireError:
+                got = take(item)
+                if got is None:
                     continue
-                if head.get("type") == "ready" and head["id"] in records:
-                    ready.add(head["id"])
-                    rows[head["id"]] = np.array(arr["row"][0])
-                    samples[head["id"]] = np.array(arr["sample"][0])
-        team.take_alive()
+                _, vid, head, arr = got
+                try:
+                    if head["type"] == "ready":
+                        row = np.array(arr["row"][0], dtype=float)
+                        sample = np.array(arr["sample"][0], dtype=float)
+                        ready.add(vid)
+                        rows[vid], samples[vid] = row, sample
+                except (KeyError, IndexError, TypeError, ValueError):
+                    recv.reject("ack", "malformed")
         observe(scn, mon, 0, tail_from, np.array([rows[v] for v in ids]))
         record(rec, 0, np.array([samples[v] for v in ids]), len(ids), d)
         if log_dir is not None:
@@ -319,6 +567,7 @@ def run_processes(
                         "router": endpoint,
                         "pids": {str(v): p.pid for v, p in team.procs.items()},
                         "batch_ticks": L,
+                        "zenoh_auth": bool(auth),
                     },
                     indent=2,
                 )
@@ -327,9 +576,9 @@ def run_processes(
         if on_started is not None:
             on_started(team)
         # ---------------------------------------------------------------- clock
+        collecting = True
         t_start = time.perf_counter()
         t0_wall = time.monotonic()
-        dead: set[int] = set()
         announce: list[list[int]] = []
         left: set[int] = set()
         truth_buf: dict[int, dict[int, tuple]] = {vid: {} for vid in ids}
@@ -337,8 +586,19 @@ def run_processes(
         batch = 0
         rollback = False
         rerun_to: int | None = None
-        stats = {"batches": 0, "speculative": 0, "rolled_back": 0}
+        stats = {"batches": 0, "speculative": 0, "rolled_back": 0, "deadline_max_s": 0.0}
+        recent: list[float] = []
+        cpu = _Progress(team.procs)
+
+        def declare_lost(vid: int, tick: int, why: str) -> None:
+            dead.add(vid)
+            lost_at[vid] = tick
+            lost_why[vid] = why
+            if vid not in left:
+                announce.append([vid, tick])
+
         while k < n:
+            signals.check()
             batch += 1
             spec = bool(spec_len) and rerun_to is None
             if spec:
@@ -351,79 +611,83 @@ def run_processes(
             stats["speculative"] += int(spec)
             if opts.realtime:
                 due = t0_wall + K * dt
-                pause = due - time.monotonic()
-                if pause > 0:
-                    time.sleep(pause)
-            bus.put(
-                "clock",
-                pack(
-                    wkey,
-                    {
-                        "type": "tick",
-                        "to": K,
-                        "counts": {str(v): published[v] for v in ids},
-                        "lost": announce,
-                        "batch": batch,
-                        "spec": spec,
-                        "rollback": rollback,
-                    },
-                ),
+                while (pause := due - time.monotonic()) > 0:
+                    signals.check()
+                    time.sleep(min(pause, 0.05))
+            clock_tx.send(
+                {
+                    "type": "tick",
+                    "to": K,
+                    "counts": {str(v): published[v] for v in ids},
+                    "lost": announce,
+                    "batch": batch,
+                    "spec": spec,
+                    "rollback": rollback,
+                }
             )
             announce = []
             rollback = False
             acked: dict[int, dict] = {}
-            waiting = {v for v in ids if v not in dead}
-            got_truth: set[int] = set()
-            last_progress = time.monotonic()
-            while waiting or (got_truth | dead) != set(ids):
-                for name, alive in team.take_alive():
-                    if not alive and name.isdigit() and int(name) in records:
-                        vid = int(name)
-                        if vid not in dead:
-                            dead.add(vid)
-                            waiting.discard(vid)
-                            lost_at[vid] = K
-                            if vid not in left:
-                                announce.append([vid, K])
+            t_sent = time.monotonic()
+            t_others = 0.0  # when the last vehicle to answer so far answered (since t_sent)
+            while True:
+                signals.check(INTERRUPT_GRACE_S)  # the batch under way is usually complete
                 for vid, proc in team.procs.items():
                     if vid not in dead and proc.poll() is not None:
-                        dead.add(vid)
-                        waiting.discard(vid)
-                        lost_at[vid] = K
-                        if vid not in left:
-                            announce.append([vid, K])
+                        declare_lost(vid, K, f"process exited with code {proc.returncode}")
                 for item in acks.drain():
-                    try:
-                        head, arr = unpack(wkey, item.payload)
-                    except WireError:
+                    got = take(item)
+                    if got is None:
                         continue
-                    vid = head.get("id")
-                    if vid not in records:
+                    channel, vid, head, arr = got
+                    if channel == "truth" and head["type"] == "summary":
+                        _load_summary(records[vid], head, arr)  # left on a signal of its own
                         continue
-                    if head.get("type") == "truth":
-                        if head.get("batch") == batch:
-                            truth_buf[vid][K] = (arr, head)
+                    if head.get("batch") != batch:
+                        continue  # an answer to a batch rolled back or already complete
+                    if channel == "truth" and head["type"] == "truth":
+                        if "rows" not in arr or arr["rows"].shape[0] != K - k:
+                            recv.reject("truth", "malformed")
+                            continue
+                        truth_buf[vid][K] = (arr, head)
+                    elif channel == "ack" and head["type"] == "ack":
+                        acked[vid] = head
+                    else:
                         continue
-                    if head.get("type") != "ack" or head.get("batch") != batch:
-                        continue
-                    acked[vid] = head
-                    waiting.discard(vid)
-                    last_progress = time.monotonic()
-                for vid in ids:
-                    if vid not in dead and K in truth_buf[vid]:
-                        got_truth.add(vid)
-                if not waiting and (got_truth | dead) == set(ids):
+                    if vid in acked and K in truth_buf[vid]:
+                        t_others = max(t_others, time.monotonic() - t_sent)
+                pending = [
+                    v for v in ids if v not in dead and not (v in acked and K in truth_buf[v])
+                ]
+                if not pending:
                     break
-                if time.monotonic() - last_progress > opts.answer_timeout_s:
-                    raise LaunchError(
-                        f"vehicles {sorted(waiting)} did not answer the clock at tick {K} "
-                        f"within {opts.answer_timeout_s:.0f} s"
-                    )
+                now = time.monotonic()
+                waited = now - t_sent
+                if opts.realtime:
+                    if waited > REALTIME_LEASE_S:
+                        for vid in pending:
+                            declare_lost(vid, K, f"no answer within the {REALTIME_LEASE_S} s lease")
+                    acks.wait(0.01)
+                    continue
+                limit = max(DEADLINE_MIN_S, DEADLINE_FACTOR * max([t_others, *recent]))
+                stats["deadline_max_s"] = max(stats["deadline_max_s"], limit)
+                if waited > DEADLINE_MIN_S:
+                    cpu.sample(now)
+                if waited > limit:
+                    for vid in pending:
+                        if waited < opts.answer_timeout_s and cpu.busy_within(vid, now, limit):
+                            continue  # computing: waiting its turn, not dead
+                        declare_lost(
+                            vid, K, f"no answer within {min(waited, opts.answer_timeout_s):.1f} s"
+                        )
                 acks.wait(0.02)
             for vid in dead:
                 proc = team.procs.get(vid)
                 if proc is not None and proc.poll() is None:
                     proc.kill()  # frozen: it was declared lost, it must not come back
+            if acked:
+                recent.append(t_others)
+                del recent[:-RECENT_BATCHES]
             if spec:
                 firsts = [a["first_send"] for a in acked.values() if a["first_send"] is not None]
                 if firsts and min(firsts) + L < K:
@@ -477,42 +741,44 @@ def run_processes(
         wall = time.perf_counter() - t_start
         clock_stats.update(stats)
         # ---------------------------------------------------------------- summaries
-        bus.put("clock", pack(wkey, {"type": "stop"}))
-        expect = {v for v in ids if v not in dead}
-        deadline = time.monotonic() + 30.0
-        while expect and time.monotonic() < deadline:
-            truths.wait(0.1)
-            for item in truths.drain():
-                try:
-                    head, arr = unpack(wkey, item.payload)
-                except WireError:
-                    continue
-                vid = head.get("id")
-                if head.get("type") == "summary" and vid in expect:
-                    records[vid].load(head, arr)
-                    expect.discard(vid)
-        bus.put("clock", pack(wkey, {"type": "bye"}))
-        if expect:
-            raise LaunchError(f"vehicles {sorted(expect)} sent no summary")
+        if _collect(clock_tx, truths, take, records, dead, 30.0, signals):
+            raise LaunchError(
+                "vehicles "
+                f"{sorted(v for v in ids if v not in dead and not records[v].have_summary)} "
+                "sent no summary"
+            )
         for vid in dead:
             records[vid].crashed = True
-    except KeyboardInterrupt:
+    except (_Interrupted, KeyboardInterrupt):
         interrupted = True
         wall = time.perf_counter() - t_start
+        if collecting and clock_tx is not None:
+            _collect(clock_tx, truths, take, records, dead, INTERRUPT_COLLECT_S, None)
     finally:
+        beat_stop.set()
+        if beat_thread is not None:
+            beat_thread.join(1.0)
         team.stop_all()
         if bus is not None:
             bus.close()
         if router is not None:
             router.close()
-        for sig, h in old_handlers.items():
-            signal.signal(sig, h)
+        if security is not None:
+            security.close()
+        signals.restore()
         sys.setswitchinterval(switch)
     for vid, K in lost_at.items():
         if vid not in scn.failures.get(K, []):
             scn.failures.setdefault(K, []).append(vid)
+    ahead = []
     if interrupted:
         scn.n_ticks = k
+        for vid, r in records.items():
+            if r.have_summary and r.replica.k != k:
+                ahead.append(vid)
+                if not _trim_to(r, k):
+                    r.have_summary = False
+                    r.lost = True
     scn.vehicles = [records[v] for v in ids]
     totals = TrafficStats()
     frame_bytes = 0
@@ -524,11 +790,24 @@ def run_processes(
         for kind, vals in r.endpoint.get("latencies_s", {}).items():
             lat.setdefault(kind, []).extend(vals)
     scn.transport = SimpleNamespace(stats=totals)
+    alive_forged = 0
+    for name, alive in team.take_alive():
+        if alive:
+            alive_seen[name] = alive_seen.get(name, 0) + 1
+    for name, count in alive_seen.items():
+        known = name == "launcher" or (name.isdigit() and int(name) in records)
+        alive_forged += count if not known else count - 1
     figures.update(
         {
             "clock": clock_stats,
             "interrupted": interrupted,
+            "uncollected": sorted(v for v in ids if v not in dead and not records[v].have_summary)
+            if interrupted
+            else [],
+            "summaries_ahead": ahead,
             "vehicles_crashed": sorted(lost_at),
+            "lost_because": {str(v): why for v, why in sorted(lost_why.items())},
+            "control_rejections": _control_figures(recv, records, alive_forged),
             "frame_bytes": frame_bytes,
             "handed_to_zenoh_bytes": totals.bytes + frame_bytes,
             "late_in_lockstep": sum(r.endpoint.get("late_in_lockstep", 0) for r in scn.vehicles),
@@ -548,4 +827,46 @@ def run_processes(
     return RunResult(scn, rec, mon, wall), figures
 
 
-__all__ = ["LaunchError", "LaunchOptions", "batch_ticks", "run_processes", "vehicle_command"]
+def _load_summary(record: VehicleRecord, head: dict, arrays: dict) -> bool:
+    """Load an authentic summary; an unusable one counts as not received (False)."""
+    if record.have_summary:
+        return True
+    try:
+        record.load(head, arrays)
+        record.control = dict(head.get("control") or {})
+    except (KeyError, TypeError, ValueError, AttributeError):
+        record.have_summary = False
+        return False
+    return True
+
+
+def _collect(clock_tx, inbox, take, records, dead, timeout_s, signals) -> bool:
+    """Ask for the summaries (``stop``) and take them for ``timeout_s`` at most; then ``bye``.
+    True if a live vehicle's summary is still missing."""
+    clock_tx.send({"type": "stop"})
+    expect = {v for v in records if v not in dead and not records[v].have_summary}
+    end = time.monotonic() + timeout_s
+    while expect and time.monotonic() < end:
+        if signals is not None:
+            signals.check()
+        inbox.wait(0.05)
+        for item in inbox.drain():
+            got = take(item)
+            if got is None:
+                continue
+            channel, vid, head, arr = got
+            if channel == "truth" and head["type"] == "summary" and vid in expect:
+                if _load_summary(records[vid], head, arr):
+                    expect.discard(vid)
+    clock_tx.send({"type": "bye"})
+    return bool(expect)
+
+
+__all__ = [
+    "LaunchError",
+    "LaunchOptions",
+    "batch_ticks",
+    "mark_uncollected",
+    "run_processes",
+    "vehicle_command",
+]

@@ -127,6 +127,9 @@ def run_mission(
     else:
         sc, log = score(result)
     if figures is not None:
+        from refswarm.missions.launcher import mark_uncollected
+
+        mark_uncollected(sc, log, figures)
         if interrupted:
             sc["passed"] = False
             sc["interrupted"] = True

@@ -14,10 +14,22 @@ replica of every teammate's reference system, decision maker), joins the team ov
 3. on ``stop`` it sends its summary (decision log, apply records, replica history, counters)
    on ``truth/<id>`` and exits.
 
-It exits (closing its Zenoh session, which a process must do to exit at all) on SIGTERM /
-SIGINT, and when the launcher's liveliness token disappears.  Started by hand on another
-machine it needs the mission file, ``--id``, ``--connect`` (the router), ``--run-id`` and the
-team key in ``REFSWARM_KEY`` (64 hex digits), the same overrides as the launcher.
+Every control message it takes is authenticated, bound to the run and strictly newer than the
+last one (:class:`refswarm.missions.wire.ControlReceiver`); anything else, and any authentic
+message whose content does not fit (a batch not ahead of the vehicle), is dropped and counted,
+never raised.  It leaves, closing its Zenoh session (which a process must do to exit at all):
+
+* on SIGTERM / SIGINT: the handler only sets a flag; the loop then sends the summary it has
+  (an interrupted run is scored from it) and exits within about a second;
+* when its launcher dies: a locally started vehicle asks the kernel for SIGTERM at its parent's
+  death (``PR_SET_PDEATHSIG``); any vehicle leaves when it has heard no authenticated
+  launcher message (``beat`` every 0.25 s, or ``clock``) for :data:`WATCHDOG_S` seconds.
+  Liveliness tokens decide nothing: a foreign session can declare them.
+
+Started by hand on another machine it needs the mission file, ``--id``, ``--connect`` (the
+router), ``--run-id`` and the team key in ``REFSWARM_KEY`` (64 hex digits), the same overrides
+as the launcher, and ``REFSWARM_ZENOH_AUTH=1`` when the router requires the run's credentials
+(docs/multi-machine.md).
 
 This entry point lives in ``missions/`` (not ``agents/`` as DESIGN.md's layout suggests)
 because it builds the vehicle from a mission file, and ``agents`` may not import ``missions``.
@@ -35,10 +47,41 @@ from pathlib import Path
 import numpy as np
 
 KEY_ENV = "REFSWARM_KEY"
+#: The launcher's pid, in the environment of the vehicles it starts.
+PARENT_ENV = "REFSWARM_PARENT_PID"
+#: A vehicle that has heard its launcher once leaves after this long without an
+#: authenticated launcher message (the launcher beats every :data:`BEAT_S`).
+WATCHDOG_S = 3.0
+BEAT_S = 0.25
+#: After a signal, how long the summary may take to be confirmed (``bye``).
+SIGNAL_BYE_S = 1.0
+_PR_SET_PDEATHSIG = 1
 
 
-class _Stop(Exception):
-    pass
+def die_with_parent() -> bool:
+    """SIGTERM this process when the launcher that started it dies (Linux ``prctl``).
+
+    True if armed.  Closes the race with a parent that died before the call by comparing
+    ``getppid()`` with :data:`PARENT_ENV`."""
+    parent = os.environ.get(PARENT_ENV)
+    if not parent or not sys.platform.startswith("linux"):
+        return False
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0:
+            return False
+    except (OSError, AttributeError):
+        return False
+    if str(os.getppid()) != parent.strip():
+        os.kill(os.getpid(), signal.SIGTERM)  # orphaned already
+    return True
+
+
+def _parent_gone() -> bool:
+    parent = os.environ.get(PARENT_ENV)
+    return bool(parent) and str(os.getppid()) != parent.strip()
 
 
 def team_key(text: str | None) -> bytes:
@@ -68,21 +111,22 @@ def _restore(checkpoint: tuple):
     return v, snap, k
 
 
-def _await_bye(clock, wkey, stop, resend, timeout_s: float = 20.0) -> None:
+def _await_bye(clock, recv, resend, timeout_s: float = 20.0, stop=None) -> None:
     """Keep the session open until the launcher confirms the summary (closing a session
-    at once can drop a large message still in flight); re-send it every 2 s."""
-    from refswarm.missions.wire import WireError, unpack
-
+    at once can drop a large message still in flight); re-send it every 2 s.  Returns early
+    when ``stop`` is set or the launcher died."""
     end = time.monotonic() + timeout_s
     next_resend = time.monotonic() + 2.0
-    while time.monotonic() < end and not stop.is_set():
-        clock.wait(0.1)
+    while time.monotonic() < end and not (stop is not None and stop.is_set()):
+        if _parent_gone():
+            return
+        clock.wait(0.05)
         for item in clock.drain():
-            try:
-                head, _ = unpack(wkey, item.payload)
-            except WireError:
+            if item.key.endswith("/beat"):
+                recv.accept("beat", item.key, item.payload)
                 continue
-            if head.get("type") == "bye":
+            msg = recv.accept("clock", item.key, item.payload)
+            if msg is not None and msg[0]["type"] == "bye":
                 return
         if time.monotonic() > next_resend:
             resend()
@@ -96,8 +140,34 @@ def _close_bridge(bridge, vid: int) -> None:
         print(f"refswarm vehicle {vid}: MAVLink {bridge.summary_json()}", flush=True)
 
 
+class _Batch:
+    """A validated ``tick`` message (nothing of the vehicle changes until it validates)."""
+
+    def __init__(self, head: dict, k: int, n_ticks: int, can_roll_back: bool) -> None:
+        self.to = min(int(head["to"]), n_ticks)
+        self.batch = int(head.get("batch", 0))
+        self.counts = {int(s): int(n) for s, n in dict(head["counts"]).items()}
+        self.lost = [(int(vid), int(tick)) for vid, tick in head["lost"]]
+        self.spec = bool(head.get("spec"))
+        self.rollback = bool(head.get("rollback")) and can_roll_back
+        if not self.rollback and self.to <= k:
+            raise ValueError(f"batch to tick {self.to} is not ahead of tick {k}")
+
+
 def run_vehicle(args) -> int:
-    """Body of ``refswarm vehicle`` (exit codes as the CLI: 0 ok, 2 bad input, 3 internal)."""
+    """``refswarm vehicle`` (exit codes as the CLI: 0 ok, 1 launcher lost, 2 bad input).
+
+    The process ends here (``os._exit`` once its output is flushed and its Zenoh session
+    closed): the interpreter's own shutdown with Zenoh's runtime loaded takes about a second,
+    too long for a prompt stop."""
+    rc = _run_vehicle(args)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(rc)
+
+
+def _run_vehicle(args) -> int:
+    from refswarm.comms.zenoh_security import AUTH_ENV, credentials, tls_from_env
     from refswarm.comms.zenoh_session import ZenohBus
     from refswarm.comms.zenoh_transport import ZenohTransport
     from refswarm.missions.build import Overrides, build
@@ -105,8 +175,16 @@ def run_vehicle(args) -> int:
     from refswarm.missions.mavlink_run import attach as attach_mavlink
     from refswarm.missions.records import summary
     from refswarm.missions.runner import sample_truth, tick_truth
-    from refswarm.missions.wire import WireError, pack, unpack, wire_key
+    from refswarm.missions.wire import ControlReceiver, ControlSender, wire_key
 
+    stop = threading.Event()
+
+    def on_signal(signum, frame):  # only a flag: a handler that raises can escape a finally
+        stop.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    die_with_parent()
     try:
         key = team_key(os.environ.get(KEY_ENV))
     except ValueError as exc:
@@ -121,24 +199,19 @@ def run_vehicle(args) -> int:
     if args.id not in [v.id for v in mission.team.vehicles]:
         print(f"refswarm vehicle: mission has no vehicle with id {args.id}", file=sys.stderr)
         return 2
-    stop = threading.Event()
     # Zenoh callbacks run on Zenoh's threads and need the GIL: with the default 5 ms switch
     # interval a busy main thread delays every delivery by up to 5 ms.
     sys.setswitchinterval(0.0005)
-
-    def on_signal(signum, frame):
-        stop.set()
-        raise _Stop()
-
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
     wkey = wire_key(key)
     bridge = None
+    cred = credentials(key, args.run_id, args.id) if os.environ.get(AUTH_ENV) == "1" else None
+    tls = tls_from_env(listening=False) if args.connect.startswith("tls/") else None
     try:
-        bus = ZenohBus(args.run_id, connect=[args.connect])
+        bus = ZenohBus(args.run_id, connect=[args.connect], credentials=cred, tls=tls)
     except Exception as exc:  # noqa: BLE001 - zenoh reports bad endpoints as ZError
         print(
-            f"refswarm vehicle: cannot open a Zenoh session to {args.connect}: {exc}",
+            f"refswarm vehicle: cannot open a Zenoh session to {args.connect}: "
+            f"{str(exc).split('!')[0]}",
             file=sys.stderr,
         )
         return 2
@@ -158,68 +231,87 @@ def run_vehicle(args) -> int:
             print(f"refswarm vehicle: MAVLink: {exc}", file=sys.stderr)
             return 2
         ep = transport.endpoints[args.id]
-        clock = bus.subscribe("clock")
-
-        def on_alive(name: str, alive: bool) -> None:
-            if name == "launcher" and not alive:
-                stop.set()
-
-        bus.watch_alive(on_alive)
-        bus.declare_alive(str(args.id))
         me = f"{args.id}"
+        recv = ControlReceiver(wkey, args.run_id)
+        ack_tx = ControlSender(wkey, args.run_id, lambda d: bus.put(f"ack/{me}", d))
+        truth_tx = ControlSender(wkey, args.run_id, lambda d: bus.put(f"truth/{me}", d))
+        clock = bus.subscribe("clock")
+        bus.subscribe("beat", clock)
+        bus.declare_alive(me)
         every = scn.mission.record_every
         n_ticks = scn.n_ticks
-        ready = pack(
-            wkey,
-            {"type": "ready", "id": args.id, "tick": 0, "published": 0},
-            {"row": tick_truth(v)[None], "sample": sample_truth(v, 0)[None]},
-        )
-        bus.put(f"ack/{me}", ready)
-        started = False
+        ready_head = {"type": "ready", "id": args.id, "tick": 0, "published": 0}
+        ready_arr = {"row": tick_truth(v)[None], "sample": sample_truth(v, 0)[None]}
+        ack_tx.send(ready_head, ready_arr)
         next_ready = time.monotonic() + 1.0
+        heard: float | None = None  # arrival time of the last authentic launcher message
         k = 0
         checkpoint = None
+
+        def send_summary(interrupted: bool = False) -> None:
+            _close_bridge(bridge, args.id)  # before the launcher may end us
+            h, arrays = summary(v, ep)
+            h["control"] = recv.report()
+            h["interrupted"] = interrupted
+            truth_tx.send(h, arrays)
+
         while not stop.is_set():
-            if not clock.wait(0.2):
-                if not started and time.monotonic() > next_ready:
-                    bus.put(f"ack/{me}", ready)  # started before the launcher listened
-                    next_ready += 1.0
-                continue
-            started = True
-            for item in clock.drain():
-                try:
-                    head, _ = unpack(wkey, item.payload)
-                except WireError:
-                    continue  # not from our launcher
-                if head["type"] == "stop":
-                    _close_bridge(bridge, args.id)  # before the launcher may end us
+            got = clock.wait(0.2)
+            accepted = []
+            for item in clock.drain() if got else ():
+                channel = "beat" if item.key.endswith("/beat") else "clock"
+                msg = recv.accept(channel, item.key, item.payload)
+                if msg is not None:
+                    heard = item.t if heard is None else max(heard, item.t)
+                    if channel == "clock":
+                        accepted.append(msg[0])
+            if heard is None:
+                if time.monotonic() > next_ready:
+                    ack_tx.send(ready_head, ready_arr)  # started before the launcher listened
+                    next_ready = time.monotonic() + 1.0
+            elif time.monotonic() - heard > WATCHDOG_S:
+                print(
+                    f"refswarm vehicle {args.id}: no authenticated message from the launcher "
+                    f"for {WATCHDOG_S:.0f} s: leaving",
+                    flush=True,
+                )
+                return 1
+            for head in accepted:
+                kind = head["type"]
+                if kind == "stop":
                     ep.flush()
-                    h, arrays = summary(v, ep)
-                    final = pack(wkey, h, arrays)
-                    bus.put(f"truth/{me}", final)
-                    _await_bye(clock, wkey, stop, lambda f=final: bus.put(f"truth/{me}", f))
+                    send_summary()
+                    _await_bye(clock, recv, send_summary, stop=stop)
                     return 0
-                if head["type"] != "tick":
+                if kind != "tick":
                     continue
-                K = min(int(head["to"]), n_ticks)
-                if head.get("rollback") and checkpoint is not None:
+                try:
+                    job = _Batch(head, k, n_ticks, checkpoint is not None)
+                except (KeyError, TypeError, ValueError, AttributeError):
+                    recv.reject("clock", "malformed")  # authentic, new, but unusable
+                    continue
+                if job.rollback:
                     v, snap, k = _restore(checkpoint)
                     ep.restore(snap)
                     transport.stats = ep.stats
+                    if job.to <= k:
+                        recv.reject("clock", "malformed")
+                        continue
                 else:
                     ep.flush()
                 ep.speculative = False
                 checkpoint = None
-                for vid, tick in head["lost"]:
-                    ep.announce_lost(int(vid), int(tick))
+                for vid, tick in job.lost:
+                    if vid in scn.plan.ids:
+                        ep.announce_lost(vid, tick)
                 if not args.realtime:
-                    counts = {int(s): int(n) for s, n in head["counts"].items()}
-                    ep.wait_for(counts)
-                if head.get("spec"):
+                    ep.wait_for(job.counts, stop=stop)
+                if job.spec:
                     checkpoint = _checkpoint(v, ep, k)
                     ep.speculative = True
                 left_before = ep.left_at
                 rows, sticks, samples = [], [], []
+                K = job.to
                 while k < K:
                     if args.id in scn.failures.get(k, ()):
                         v.fail(k)
@@ -232,38 +324,41 @@ def run_vehicle(args) -> int:
                 first = ep.first_held()
                 if ep.left_at is not None and left_before is None:
                     first = ep.left_at if first is None else min(first, ep.left_at)
-                batch = head.get("batch", 0)
                 arrays = {"rows": np.array(rows).reshape(len(rows), -1)}
                 if samples:
                     arrays["samples"] = np.array(samples)
                     arrays["sample_ticks"] = np.array(sticks, dtype=np.int64)
-                bus.put(
-                    f"truth/{me}",
-                    pack(wkey, {"type": "truth", "id": args.id, "to": K, "batch": batch}, arrays),
+                truth_tx.send({"type": "truth", "id": args.id, "to": K, "batch": job.batch}, arrays)
+                ack_tx.send(
+                    {
+                        "type": "ack",
+                        "id": args.id,
+                        "tick": K,
+                        "batch": job.batch,
+                        "published": ep.counter,
+                        "left": ep.left_at,
+                        "first_send": first,
+                    }
                 )
-                bus.put(
-                    f"ack/{me}",
-                    pack(
-                        wkey,
-                        {
-                            "type": "ack",
-                            "id": args.id,
-                            "tick": K,
-                            "batch": batch,
-                            "published": ep.counter,
-                            "left": ep.left_at,
-                            "first_send": first,
-                        },
-                    ),
-                )
-        return 0
-    except _Stop:
+        # A signal: leave the summary we have for the launcher (an interrupted run is
+        # scored from it) unless the launcher is gone.
+        if heard is not None and not _parent_gone():
+            send_summary(interrupted=True)
+            _await_bye(clock, recv, lambda: None, timeout_s=SIGNAL_BYE_S)
         return 0
     finally:
-        signal.signal(signal.SIGTERM, signal.SIG_DFL)
-        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         _close_bridge(bridge, args.id)
         bus.close()
 
 
-__all__ = ["KEY_ENV", "run_vehicle", "team_key"]
+__all__ = [
+    "BEAT_S",
+    "KEY_ENV",
+    "PARENT_ENV",
+    "WATCHDOG_S",
+    "die_with_parent",
+    "run_vehicle",
+    "team_key",
+]

@@ -141,15 +141,19 @@ def _fault(victim: int, at_tick: int, sig: int):
     return state, on_started, progress
 
 
-def test_a_frozen_vehicle_is_declared_lost_within_about_a_second(tmp_path):
-    """SIGSTOP of vehicle 3 at t = 5 s: the clock stops waiting once its liveliness lease
-    runs out, the team deactivates it, the mission completes with a full score."""
+def test_a_frozen_vehicle_is_declared_lost_at_the_adaptive_deadline(tmp_path):
+    """SIGSTOP of vehicle 3 at t = 5 s: the clock stops waiting once the batch's deadline
+    (at least DEADLINE_MIN_S, growing with the batch times) has passed without an answer or
+    any CPU use by the process; the team deactivates it, the mission completes."""
+    from refswarm.missions.launcher import DEADLINE_MIN_S
+
     state, on_started, progress = _fault(3, 500, signal.SIGSTOP)
     ov = Overrides(duration_s=10.0)
     sc, log, res, fig = run_zenoh(
         "target-detection", ov, progress=progress, on_started=on_started, tmp=tmp_path
     )
-    assert 0.3 <= state["answered"] <= 1.6  # lease 1000 ms
+    assert DEADLINE_MIN_S <= state["answered"] <= fig["clock"]["deadline_max_s"] + 1.0
+    assert fig["lost_because"]["3"].startswith("no answer within")
     m = sc["metrics"]
     assert m["vehicles_lost"] == 1 and fig["vehicles_crashed"] == [3]
     lost = [d for d in log["decisions"] if d["task"] == 4]
