@@ -51,7 +51,7 @@ KEY_ENV = "REFSWARM_KEY"
 PARENT_ENV = "REFSWARM_PARENT_PID"
 #: A vehicle that has heard its launcher once leaves after this long without an
 #: authenticated launcher message (the launcher beats every :data:`BEAT_S`).
-WATCHDOG_S = 3.0
+WATCHDOG_S = 2.0
 BEAT_S = 0.25
 #: After a signal, how long the summary may take to be confirmed (``bye``).
 SIGNAL_BYE_S = 1.0
