@@ -20,8 +20,11 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
-#: Link lease: a frozen peer's liveliness token drops after about this long (ms).
-DEFAULT_LEASE_MS = 1000
+#: Link lease (ms): a peer silent this long has its link closed (a killed peer's closes at
+#: once).  Zenoh's own default: a process starved or stopped for a second keeps its link
+#: (with 1 s it lost it, and with it every clock message sent meanwhile).  Losses are found
+#: by the launcher (process exit, deadline), not by liveliness.
+DEFAULT_LEASE_MS = 10_000
 
 
 def free_tcp_endpoint(host: str = "127.0.0.1") -> str:

@@ -41,9 +41,12 @@ user/password authentication and access control (:mod:`refswarm.comms.zenoh_secu
 any session without the run's credentials.  The launcher beats on ``beat`` every
 :data:`refswarm.missions.vehicle_process.BEAT_S`; its vehicles leave when the beat stops.
 
-SIGINT / SIGTERM only set a flag; the run then asks every vehicle for its summary (about a
-second), stops every process and returns what it has: metrics it could not collect are
-``null`` in score.json (:func:`mark_uncollected`).
+SIGINT / SIGTERM only set a flag; the run then lets the batch under way finish (at most
+:data:`INTERRUPT_GRACE_S`), asks every vehicle for its summary (at most
+:data:`INTERRUPT_COLLECT_S`), stops every process and returns what it has: metrics it could
+not collect are ``null`` in score.json (:func:`mark_uncollected`).  The flag-only handlers
+stay installed after an interrupted run, so that a second Ctrl-C cannot cut the writing of
+the results short.
 """
 
 from __future__ import annotations
@@ -278,13 +281,19 @@ class _Progress:
         self.busy_at: dict[int, float] = {}
         self.sampled = 0.0
 
+    def start(self, now: float, live) -> None:
+        """The reference CPU times at the start of a batch."""
+        self.busy_at.clear()
+        self.sampled = now
+        self.cpu = {v: _cpu_ticks(p.pid) for v, p in self.procs.items() if v in live}
+
     def sample(self, now: float) -> None:
         if now - self.sampled < 0.25:
             return
         self.sampled = now
-        for vid, proc in self.procs.items():
-            c = _cpu_ticks(proc.pid)
-            if c is not None and c != self.cpu.get(vid):
+        for vid in list(self.cpu):
+            c = _cpu_ticks(self.procs[vid].pid)
+            if c is not None and self.cpu[vid] is not None and c != self.cpu[vid]:
                 self.busy_at[vid] = now
             self.cpu[vid] = c
 
@@ -629,6 +638,7 @@ def run_processes(
             rollback = False
             acked: dict[int, dict] = {}
             t_sent = time.monotonic()
+            cpu.start(t_sent, [v for v in ids if v not in dead])
             t_others = 0.0  # when the last vehicle to answer so far answered (since t_sent)
             while True:
                 signals.check(INTERRUPT_GRACE_S)  # the batch under way is usually complete
@@ -671,7 +681,7 @@ def run_processes(
                     continue
                 limit = max(DEADLINE_MIN_S, DEADLINE_FACTOR * max([t_others, *recent]))
                 stats["deadline_max_s"] = max(stats["deadline_max_s"], limit)
-                if waited > DEADLINE_MIN_S:
+                if waited > DEADLINE_MIN_S / 2:
                     cpu.sample(now)
                 if waited > limit:
                     for vid in pending:
@@ -765,7 +775,10 @@ def run_processes(
             router.close()
         if security is not None:
             security.close()
-        signals.restore()
+        if not signals.flag.is_set():
+            # After an interrupted run the flag-only handlers stay: a further Ctrl-C must
+            # not cut the writing of what was collected short (the caller then exits).
+            signals.restore()
         sys.setswitchinterval(switch)
     for vid, K in lost_at.items():
         if vid not in scn.failures.get(K, []):

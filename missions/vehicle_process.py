@@ -52,6 +52,7 @@ PARENT_ENV = "REFSWARM_PARENT_PID"
 #: A vehicle that has heard its launcher once leaves after this long without an
 #: authenticated launcher message (the launcher beats every :data:`BEAT_S`).
 WATCHDOG_S = 2.0
+WATCHDOG_CONFIRM_S = 0.5
 BEAT_S = 0.25
 #: After a signal, how long the summary may take to be confirmed (``bye``).
 SIGNAL_BYE_S = 1.0
@@ -245,6 +246,7 @@ def _run_vehicle(args) -> int:
         ack_tx.send(ready_head, ready_arr)
         next_ready = time.monotonic() + 1.0
         heard: float | None = None  # arrival time of the last authentic launcher message
+        confirmed: float | None = None
         k = 0
         checkpoint = None
 
@@ -269,7 +271,11 @@ def _run_vehicle(args) -> int:
                 if time.monotonic() > next_ready:
                     ack_tx.send(ready_head, ready_arr)  # started before the launcher listened
                     next_ready = time.monotonic() + 1.0
-            elif time.monotonic() - heard > WATCHDOG_S:
+            elif time.monotonic() - heard > WATCHDOG_S - WATCHDOG_CONFIRM_S:
+                if confirmed != heard:  # once per silence: if this process itself was
+                    confirmed = heard  # starved, the beats queued in its socket come now
+                    clock.wait(WATCHDOG_CONFIRM_S)
+                    continue
                 print(
                     f"refswarm vehicle {args.id}: no authenticated message from the launcher "
                     f"for {WATCHDOG_S:.0f} s: leaving",

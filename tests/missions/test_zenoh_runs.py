@@ -22,62 +22,25 @@ from refswarm.comms.messages import Codec, Decision  # noqa: E402
 from refswarm.comms.zenoh_session import ZenohBus  # noqa: E402
 from refswarm.comms.zenoh_transport import make_frame  # noqa: E402
 from refswarm.missions.build import Overrides  # noqa: E402
-from refswarm.missions.launcher import LaunchError, LaunchOptions, run_processes  # noqa: E402
+from refswarm.missions.launcher import LaunchError  # noqa: E402
 from refswarm.missions.rundir import LIBRARY, bundled  # noqa: E402
-from refswarm.missions.scoring import WALL_CLOCK_KEYS, score  # noqa: E402
+from refswarm.missions.scoring import score  # noqa: E402
 
 from tests.missions.conftest import run_bundled  # noqa: E402
-
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def vehicle_processes(run_id: str) -> list[int]:
-    """Pids of live ``refswarm vehicle`` processes of this run (from /proc)."""
-    out = []
-    for d in os.listdir("/proc"):
-        if not d.isdigit():
-            continue
-        try:
-            cmd = Path(f"/proc/{d}/cmdline").read_bytes().split(b"\0")
-            state = Path(f"/proc/{d}/stat").read_text().split()[2]
-        except OSError:
-            continue
-        if b"vehicle" in cmd and run_id.encode() in cmd and state != "Z":
-            out.append(int(d))
-    return out
-
-
-def run_zenoh(name, ov=None, progress=None, on_started=None, tmp=None, check=True, **opts):
-    res, fig = run_processes(
-        LIBRARY / f"{name}.yaml",
-        ov,
-        LaunchOptions(log_dir=tmp, **opts),
-        progress=progress,
-        on_started=on_started,
-    )
-    if check:  # processes the launcher started are gone when it returns
-        assert vehicle_processes(fig["run_id"]) == []
-    sc, log = score(res)
-    return sc, log, res, fig
-
-
-def strip(sc):
-    m = dict(sc["metrics"])
-    for k in WALL_CLOCK_KEYS:
-        m.pop(k)
-    return m
+from tests.missions.zenoh_helpers import (  # noqa: E402
+    ROOT,
+    alive,
+    cpu_hog,
+    inproc,
+    run_zenoh,
+    strip,
+    vehicle_processes,
+    wait_until,
+)
 
 
 def _inproc(name, ov):
-    from refswarm.missions.build import build
-    from refswarm.missions.loader import load
-    from refswarm.missions.runner import run
-
-    path = LIBRARY / f"{name}.yaml"
-    mission, lines, _ = load(path)
-    res = run(build(mission, lines, str(path), ov))
-    sc, log = score(res)
-    return sc, log, res
+    return inproc(name, ov)
 
 
 def test_the_readme_mission_over_zenoh_passes_and_equals_inproc(tmp_path):
@@ -383,3 +346,78 @@ def test_realtime_follows_the_wall_clock(tmp_path):
     assert m["replica_divergence_max_m"] == 0.0
     lat = fig["delivery_latency_s"]["D"]
     assert lat["count"] == 3 and 0 < lat["max"] < 0.5
+
+
+def test_a_vehicle_stalled_for_1_5_s_on_a_loaded_machine_is_not_lost(tmp_path):
+    """Starvation is not death: with both cores busy, vehicle 2 is stopped for 1.5 s (longer
+    than the old 1 s liveliness lease, which declared it lost) and resumed.  Lockstep waits
+    for it: no loss, the clean run's results bit for bit."""
+    state: dict = {}
+
+    def on_started(team):
+        state["team"] = team
+
+    def progress(k, n, wall, info):
+        if k >= 300 and "stopped" not in state:
+            pid = state["team"].procs[2].pid
+            os.kill(pid, signal.SIGSTOP)
+            state["stopped"] = True
+            time.sleep(1.5)
+            os.kill(pid, signal.SIGCONT)
+
+    ov = Overrides(duration_s=6.0)
+    with cpu_hog():
+        sc, log, _, fig = run_zenoh(
+            "target-detection", ov, progress=progress, on_started=on_started, tmp=tmp_path
+        )
+    assert state["stopped"]
+    assert fig["vehicles_crashed"] == [] and sc["metrics"]["vehicles_lost"] == 0
+    ref, ref_log, _ = _inproc("target-detection", ov)
+    assert strip(sc) == strip(ref) and log == ref_log
+
+
+def test_ctrl_c_of_the_process_group_twice_ends_all_cleanly_and_collects(tmp_path):
+    """A terminal Ctrl-C reaches every process of the group; a second one follows during
+    the clean-up.  Every process ends within 2 s, no log holds "internal error", and the
+    interrupted score.json holds the collected decision and bytes (or null), never 0."""
+    out = tmp_path / "run"
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "refswarm", "run", "target-detection", "--quiet"]
+        + ["--out", str(out)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own group, as a terminal's foreground job
+    )
+    try:
+        team = out / "logs" / "team.json"
+        assert wait_until(team.exists, 90)
+        pids = [proc.pid, *json.loads(team.read_text())["pids"].values()]
+        time.sleep(4.5)  # the target is detected at 3.6 s, the decision stamped 4.05 s
+        t = time.monotonic()
+        os.killpg(proc.pid, signal.SIGINT)
+        time.sleep(0.15)
+        os.killpg(proc.pid, signal.SIGINT)
+        rc = proc.wait(10)
+        gone = wait_until(lambda: not any(alive(p) for p in pids[1:]), 2.0)
+        took = time.monotonic() - t
+        stderr = proc.stderr.read()
+        assert rc == 130, stderr
+        assert gone and took < 2.0, took
+        logs = [p.read_text() for p in (out / "logs").glob("vehicle-*.log")]
+        assert len(logs) == 4
+        assert all("internal error" not in text for text in [stderr, *logs])
+        sc = json.loads((out / "score.json").read_text())
+        m = sc["metrics"]
+        assert sc["interrupted"] is True and m["duration_s"] >= 4.1
+        assert m["decisions"] in (1, None) and m["comm_bytes"] != 0
+        assert m["vehicles_lost"] in (0, None)
+        if m["decisions"] == 1:
+            decisions = json.loads((out / "decisions.json").read_text())["decisions"]
+            assert len(decisions) == 1 and len(decisions[0]["applied"]) == 4
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(5)
