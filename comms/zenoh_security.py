@@ -146,6 +146,7 @@ def tls_from_env(listening: bool) -> dict:
     elif cert and key:
         tls["connect_certificate"] = cert
         tls["connect_private_key"] = key
+        tls["enable_mtls"] = True  # without it a client does not present its certificate
     return tls
 
 

@@ -106,7 +106,8 @@ def test_a_foreign_session_on_every_channel_changes_nothing_and_is_counted(tmp_p
         if k >= 300 and "attacked" not in state and "team/" in str(list(out.captured)):
             state["attacked"] = k
             for suffix in CONTROL:
-                out.attack_control(suffix)
+                if suffix in out.captured:  # (the old launcher sent no beat)
+                    out.attack_control(suffix)
             out.attack_team()
 
     with EmbeddedRouter() as router:
@@ -125,6 +126,11 @@ def test_a_foreign_session_on_every_channel_changes_nothing_and_is_counted(tmp_p
             if "out" in state:
                 state["out"].close()
     assert "attacked" in state
+    m = sc["metrics"]
+    assert fig["vehicles_crashed"] == [] and m["vehicles_lost"] == 0
+    ref, ref_log, _ = inproc("target-detection", ov)
+    assert strip(sc, *REJECTED) == strip(ref, *REJECTED)
+    assert log == ref_log
     rej = fig["control_rejections"]
     per_copy = {"rejected_forged": 2 + FLOOD, "rejected_malformed": 1, "rejected_replayed": 1}
     for ch in ("clock", "beat"):  # four vehicles receive each copy
@@ -132,14 +138,9 @@ def test_a_foreign_session_on_every_channel_changes_nothing_and_is_counted(tmp_p
     for ch in ("ack", "truth"):  # the launcher alone
         assert rej[ch] == per_copy, ch
     assert rej["alive"]["rejected_forged"] == 21  # alive/99 and alive/x0..x19
-    m = sc["metrics"]
     assert m["rejected_malformed"] == 4
     assert m["rejected_forged"] == 4 * (1 + FLOOD)
     assert m["rejected_replayed"] == 3  # the replayed sample's own sender skips it
-    assert fig["vehicles_crashed"] == [] and m["vehicles_lost"] == 0
-    ref, ref_log, _ = inproc("target-detection", ov)
-    assert strip(sc, *REJECTED) == strip(ref, *REJECTED)
-    assert log == ref_log
 
 
 def test_a_forged_alive_token_does_not_hide_a_frozen_vehicle(tmp_path):
@@ -249,10 +250,11 @@ def test_with_access_control_an_outsider_is_refused_and_a_vehicle_keeps_to_its_k
     def on_started(team):
         info = json.loads((tmp_path / "team.json").read_text())
         ep, run_id = info["router"], info["run_id"]
-        assert info["zenoh_auth"] is True
-        for cred in (None, credentials(b"z" * 32, run_id, "launcher")):
-            with pytest.raises(Exception, match="Unable to connect"):
-                ZenohBus(run_id, connect=[ep], credentials=cred).close()
+        with pytest.raises(Exception, match="Unable to connect"):  # no credentials
+            ZenohBus(run_id, connect=[ep]).close()
+        with pytest.raises(Exception, match="Unable to connect"):  # a wrong password
+            wrong = credentials(b"z" * 32, run_id, "launcher")
+            ZenohBus(run_id, connect=[ep], credentials=wrong).close()
         state["v1"] = v1 = ZenohBus(run_id, connect=[ep], credentials=credentials(key, run_id, 1))
         v1.session.declare_subscriber(v1.key("truth/*"), lambda s: state.__setitem__("truth", 1))
         v1.session.declare_subscriber(v1.key("clock"), lambda s: state.__setitem__("clock", 1))
@@ -279,3 +281,52 @@ def test_with_access_control_an_outsider_is_refused_and_a_vehicle_keeps_to_its_k
     assert all(rej[ch] == dict.fromkeys(REJECTED, 0) for ch in ("clock", "ack", "truth"))
     ref = inproc("target-detection", ov)[0]
     assert strip(sc) == strip(ref)
+
+
+# ---------------------------------------------------------------------- the receiver alone
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+from refswarm.missions.wire import ControlReceiver, ControlSender  # noqa: E402
+
+WKEY = wire_key(b"k" * 32)
+
+
+def _receiver():
+    return ControlReceiver(WKEY, "run-a")
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=200))
+def test_no_bytes_make_the_receiver_raise_and_each_is_counted(data):
+    r = _receiver()
+    assert r.accept("clock", "refswarm/run-a/clock", data) is None
+    c = r.counters("clock")
+    assert c.rejected_forged + c.rejected_malformed == 1
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.dictionaries(st.text(max_size=5), st.integers() | st.text(max_size=5), max_size=4))
+def test_authentic_headers_of_any_shape_never_raise(header):
+    r = _receiver()
+    data = pack(WKEY, header)
+    out = r.accept("ack", "refswarm/run-a/ack/1", data, sender=1)
+    assert out is None  # no run binding, no number, no id: rejected, counted
+    assert sum(r.counters("ack").as_dict().values()) == 1
+
+
+def test_only_strictly_newer_messages_of_the_run_and_sender_are_taken():
+    tx = ControlSender(WKEY, "run-a")
+    first, second = tx.pack({"type": "tick", "id": 1}), tx.pack({"type": "tick", "id": 1})
+    r = _receiver()
+    key = "refswarm/run-a/ack/1"
+    assert r.accept("ack", key, second, sender=1)[0]["n"] == 2
+    assert r.accept("ack", key, first, sender=1) is None  # older
+    assert r.accept("ack", key, second, sender=1) is None  # the same again
+    assert r.accept("ack", "refswarm/run-a/ack/2", second, sender=2) is None  # not vehicle 2's
+    other = ControlSender(WKEY, "run-b").pack({"type": "tick", "id": 1})
+    assert r.accept("ack", key, other, sender=1) is None  # another run, same key
+    assert r.counters("ack").as_dict() == {
+        "rejected_malformed": 0,
+        "rejected_forged": 2,
+        "rejected_replayed": 2,
+    }

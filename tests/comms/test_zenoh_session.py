@@ -1,6 +1,7 @@
 """Real Zenoh sessions on loopback: delivery through the embedded router, liveliness of a
 killed process, clean exit of a process that opened a session."""
 
+import os
 import signal
 import subprocess
 import sys
@@ -104,3 +105,85 @@ def test_config_is_explicit_and_validated():
     assert cfg["connect"]["endpoints"] == ["tcp/127.0.0.1:7447"]
     with pytest.raises(ValueError, match="mode"):
         session_config("broker")
+
+
+def test_the_router_refuses_sessions_without_the_runs_credentials_and_keeps_each_to_its_keys():
+    """Zenoh's user/password authentication and access control (zenoh_security): no
+    credential or a wrong one is refused at the router; vehicle 1 publishes only its own
+    ack/truth/team keys and holds only its own token; only the launcher hears truth."""
+    from refswarm.comms.zenoh_security import RouterSecurity, credentials
+
+    key, run = b"k" * 32, "acl"
+    sec = RouterSecurity(key, run, [1, 2])
+    try:
+        with EmbeddedRouter(security=sec) as router:
+            ep = [router.endpoint]
+            for cred in (None, credentials(b"x" * 32, run, 1), credentials(key, "other", 1)):
+                with pytest.raises(Exception, match="Unable to connect"):
+                    ZenohBus(run, connect=ep, credentials=cred).close()
+            with (
+                ZenohBus(run, connect=ep, credentials=credentials(key, run, "launcher")) as lau,
+                ZenohBus(run, connect=ep, credentials=credentials(key, run, 1)) as v1,
+                ZenohBus(run, connect=ep, credentials=credentials(key, run, 2)) as v2,
+            ):
+                acks, truth = lau.subscribe("ack/*"), lau.subscribe("truth/*")
+                clock, team, spy = (
+                    v2.subscribe("clock"),
+                    v2.subscribe("team/**"),
+                    v2.subscribe("truth/*"),
+                )
+                events = []
+                lau.watch_alive(lambda name, alive: events.append(name))
+                v1.declare_alive("1")
+                v1.declare_alive("2")  # not its own: denied
+                time.sleep(0.4)
+                for suffix in ("ack/1", "ack/2", "truth/1", "clock", "team/1", "team/2"):
+                    v1.put(suffix, suffix.encode())
+                lau.put("clock", b"tick")
+                assert _wait_for(lambda: len(clock._items) >= 1 and len(team._items) >= 1, 3.0)
+                time.sleep(0.3)
+                assert [r.payload for r in acks.drain()] == [b"ack/1"]
+                assert [r.payload for r in truth.drain()] == [b"truth/1"]
+                assert [r.payload for r in clock.drain()] == [b"tick"]
+                assert [r.payload for r in team.drain()] == [b"team/1"]
+                assert spy.drain() == []
+                assert events == ["1"]
+    finally:
+        sec.close()
+    assert not os.path.exists(sec.dictionary)
+
+
+def test_mutual_tls_delivers_and_refuses_sessions_without_a_certificate(tmp_path, monkeypatch):
+    from refswarm.comms.zenoh_security import (
+        TLS_CA_ENV,
+        TLS_CERT_ENV,
+        TLS_KEY_ENV,
+        tls_from_env,
+    )
+    from refswarm.comms.zenoh_session import free_tcp_endpoint
+
+    from tests.comms.tls_helpers import make_certificates
+
+    d = make_certificates(tmp_path)
+    monkeypatch.setenv(TLS_CA_ENV, str(d / "ca.pem"))
+    monkeypatch.setenv(TLS_CERT_ENV, str(d / "router.pem"))
+    monkeypatch.setenv(TLS_KEY_ENV, str(d / "router.key"))
+    ep = "tls/" + free_tcp_endpoint().split("/", 1)[1]
+    with EmbeddedRouter(ep, tls=tls_from_env(listening=True)) as router:
+        monkeypatch.setenv(TLS_CERT_ENV, str(d / "vehicle.pem"))
+        monkeypatch.setenv(TLS_KEY_ENV, str(d / "vehicle.key"))
+        tls = tls_from_env(listening=False)
+        assert tls["enable_mtls"] is True
+        with (
+            ZenohBus("t", connect=[router.endpoint], tls=tls) as a,
+            ZenohBus("t", connect=[router.endpoint], tls=tls) as b,
+        ):
+            box = b.subscribe("x")
+            time.sleep(0.3)
+            a.put("x", b"over tls")
+            assert _wait_for(lambda: len(box._items) == 1, 3.0)
+        for bad in ({"root_ca_certificate": str(d / "ca.pem")}, None):  # no client certificate
+            with pytest.raises(Exception, match="Unable to connect"):
+                ZenohBus("t", connect=[router.endpoint], tls=bad).close()
+        with pytest.raises(Exception, match="Unable to connect"):  # plain TCP to a TLS port
+            ZenohBus("t", connect=[router.endpoint.replace("tls/", "tcp/")]).close()
