@@ -421,3 +421,23 @@ def test_ctrl_c_of_the_process_group_twice_ends_all_cleanly_and_collects(tmp_pat
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait(5)
+
+
+def test_a_mission_over_mutual_tls_with_the_runs_credentials(tmp_path, monkeypatch):
+    """docs/multi-machine.md's set-up on one machine: the launcher's router listens on
+    ``tls/`` with a certificate and requires one from every session (mutual TLS) as well
+    as the run's user/password; the team runs as over TCP."""
+    from refswarm.comms.zenoh_security import TLS_CA_ENV, TLS_CERT_ENV, TLS_KEY_ENV
+    from refswarm.comms.zenoh_session import free_tcp_endpoint
+
+    from tests.comms.tls_helpers import make_certificates
+
+    d = make_certificates(tmp_path / "tls")
+    monkeypatch.setenv(TLS_CA_ENV, str(d / "ca.pem"))
+    monkeypatch.setenv(TLS_CERT_ENV, str(d / "router.pem"))
+    monkeypatch.setenv(TLS_KEY_ENV, str(d / "router.key"))
+    listen = "tls/" + free_tcp_endpoint().split("/", 1)[1]
+    ov = Overrides(duration_s=2.0)
+    sc, _, _, fig = run_zenoh("target-detection", ov, tmp=tmp_path, listen=listen)
+    assert fig["router"] == listen and fig["zenoh_auth"] is True
+    assert strip(sc) == strip(_inproc("target-detection", ov)[0])
