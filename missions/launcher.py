@@ -513,7 +513,8 @@ def run_processes(
                 f"{KEY_ENV}=<team key> "
                 + (f"{AUTH_ENV}=1 " if auth else "")
                 + " ".join(ext).replace("--id 0", "--id <ID>")
-                + "\n  (from another machine: --connect tcp/<this host's address>:PORT)",
+                + f"\n  (from another machine: --connect {endpoint.split('/', 1)[0]}/<this host's "
+                f"address>:{endpoint.rsplit(':', 1)[-1]})",
                 file=sys.stderr,
             )
 
