@@ -104,6 +104,8 @@ TRAFFIC_METRICS = (
     "repair_give_ups",
     "checksum_mismatches",
 )
+#: How long the end of a run waits for the vehicles' summaries.
+SUMMARY_TIMEOUT_S = 30.0
 #: Metrics computed from the vehicles' summaries: null when a summary could not be collected.
 SUMMARY_METRICS = (
     "vehicles_lost",
@@ -302,8 +304,10 @@ class _Progress:
 
 
 def mark_uncollected(sc: dict, log: dict, figures: dict) -> None:
-    """An interrupted run whose vehicles did not all send their summary: the metrics that
-    need every summary are unknown (``null``), never a wrong number."""
+    """A run whose live vehicles did not all send their summary (interrupted, or one never
+    arrived): the metrics that need every summary are unknown (``null``), never a wrong
+    number; an interrupted run whose vehicles ran past the last recorded tick: the traffic
+    counters."""
     missing = figures.get("uncollected") or []
     ahead = figures.get("summaries_ahead") or []
     unknown = SUMMARY_METRICS if missing else TRAFFIC_METRICS if ahead else ()
@@ -752,11 +756,12 @@ def run_processes(
         wall = time.perf_counter() - t_start
         clock_stats.update(stats)
         # ---------------------------------------------------------------- summaries
-        if _collect(clock_tx, truths, take, records, dead, 30.0, signals):
-            raise LaunchError(
-                "vehicles "
-                f"{sorted(v for v in ids if v not in dead and not records[v].have_summary)} "
-                "sent no summary"
+        if _collect(clock_tx, truths, take, records, dead, SUMMARY_TIMEOUT_S, signals):
+            missing = sorted(v for v in ids if v not in dead and not records[v].have_summary)
+            print(
+                f"refswarm: vehicles {missing} sent no summary within {SUMMARY_TIMEOUT_S:.0f} s: "
+                "the metrics that need it are null",
+                file=sys.stderr,
             )
         for vid in dead:
             records[vid].crashed = True
@@ -815,9 +820,7 @@ def run_processes(
         {
             "clock": clock_stats,
             "interrupted": interrupted,
-            "uncollected": sorted(v for v in ids if v not in dead and not records[v].have_summary)
-            if interrupted
-            else [],
+            "uncollected": sorted(v for v in ids if v not in dead and not records[v].have_summary),
             "summaries_ahead": ahead,
             "vehicles_crashed": sorted(lost_at),
             "lost_because": {str(v): why for v, why in sorted(lost_why.items())},

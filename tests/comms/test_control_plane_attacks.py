@@ -20,6 +20,8 @@ import sys
 import time
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 pytest.importorskip("zenoh")
 
@@ -28,7 +30,7 @@ from refswarm.comms.zenoh_session import EmbeddedRouter, ZenohBus  # noqa: E402
 from refswarm.comms.zenoh_transport import FRAME_BYTES, make_frame  # noqa: E402
 from refswarm.missions.build import Overrides  # noqa: E402
 from refswarm.missions.rundir import LIBRARY  # noqa: E402
-from refswarm.missions.wire import pack, wire_key  # noqa: E402
+from refswarm.missions.wire import ControlReceiver, ControlSender, pack, wire_key  # noqa: E402
 
 from tests.missions.zenoh_helpers import (  # noqa: E402
     REJECTED,
@@ -284,9 +286,6 @@ def test_with_access_control_an_outsider_is_refused_and_a_vehicle_keeps_to_its_k
 
 
 # ---------------------------------------------------------------------- the receiver alone
-from hypothesis import given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
-from refswarm.missions.wire import ControlReceiver, ControlSender  # noqa: E402
 
 WKEY = wire_key(b"k" * 32)
 
