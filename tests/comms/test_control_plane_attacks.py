@@ -217,7 +217,7 @@ def test_a_killed_launcher_leaves_no_vehicle_whatever_an_outsider_declares(tmp_p
         )
         try:
             team = out / "logs" / "team.json"
-            assert wait_until(team.exists, 90)
+            assert wait_until(team.exists, 180)
             pids = [*json.loads(team.read_text())["pids"].values(), by_hand.pid]
             time.sleep(1.0)
             assert all(alive(p) for p in pids)

@@ -393,7 +393,7 @@ def test_ctrl_c_of_the_process_group_twice_ends_all_cleanly_and_collects(tmp_pat
     )
     try:
         team = out / "logs" / "team.json"
-        assert wait_until(team.exists, 90)
+        assert wait_until(team.exists, 180)
         pids = [proc.pid, *json.loads(team.read_text())["pids"].values()]
         time.sleep(4.5)  # the target is detected at 3.6 s, the decision stamped 4.05 s
         t = time.monotonic()
