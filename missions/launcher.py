@@ -25,8 +25,9 @@ lockstep a slow vehicle is waiting its turn, so the deadline adapts to load:
     answer of the last RECENT_BATCHES batches and the time the other vehicles took in this one,
 
 and a locally started vehicle whose process has used CPU within the last D seconds (it is
-computing, not frozen) gets until ``answer_timeout_s``.  In ``--realtime`` the deadline is
-the stated lease :data:`REALTIME_LEASE_S`.  Liveliness tokens decide nothing (a foreign
+computing, not frozen) gets until ``answer_timeout_s``.  ``--realtime`` uses the same rule:
+its lease is D (at least :data:`DEADLINE_MIN_S` after the clock message; a 1 s lease killed
+vehicles that a loaded machine had merely slowed down).  Liveliness tokens decide nothing (a foreign
 session can declare them).  The clock stops waiting for a lost vehicle, the next ``clock``
 tells the others (a presence change, as in-process), and its process is killed.  A scheduled
 failure (mission ``failures``) is reported by the vehicle itself in its ack.  The ground
@@ -82,8 +83,6 @@ REALTIME_BATCH_S = 0.02
 DEADLINE_MIN_S = 2.0
 DEADLINE_FACTOR = 4.0
 RECENT_BATCHES = 20
-#: --realtime: a vehicle that has not answered a clock within this lease is lost.
-REALTIME_LEASE_S = 1.0
 #: After SIGINT / SIGTERM, how long the launcher waits for the vehicles' summaries.
 INTERRUPT_COLLECT_S = 0.8
 #: ... after letting the batch under way finish for up to this long (its ground truth and
@@ -510,8 +509,8 @@ def run_processes(
         if opts.external:
             ext = vehicle_command(
                 "refswarm", str(mission_path), 0, endpoint, run_id, ov, opts.realtime
-            )[2:]
-            ext[0] = "refswarm"
+            )
+            ext = ["refswarm", *ext[ext.index("vehicle") :]]
             print(
                 f"refswarm: waiting for vehicles {list(opts.external)}; start each with\n  "
                 f"{KEY_ENV}=<team key> "
@@ -678,12 +677,6 @@ def run_processes(
                     break
                 now = time.monotonic()
                 waited = now - t_sent
-                if opts.realtime:
-                    if waited > REALTIME_LEASE_S:
-                        for vid in pending:
-                            declare_lost(vid, K, f"no answer within the {REALTIME_LEASE_S} s lease")
-                    acks.wait(0.01)
-                    continue
                 limit = max(DEADLINE_MIN_S, DEADLINE_FACTOR * max([t_others, *recent]))
                 stats["deadline_max_s"] = max(stats["deadline_max_s"], limit)
                 if waited > DEADLINE_MIN_S / 2:

@@ -267,11 +267,10 @@ def _run_vehicle(args) -> int:
                     heard = item.t if heard is None else max(heard, item.t)
                     if channel == "clock":
                         accepted.append(msg[0])
-            if heard is None:
-                if time.monotonic() > next_ready:
-                    ack_tx.send(ready_head, ready_arr)  # started before the launcher listened
-                    next_ready = time.monotonic() + 1.0
-            elif time.monotonic() - heard > WATCHDOG_S - WATCHDOG_CONFIRM_S:
+            if not accepted and k == 0 and time.monotonic() > next_ready:
+                ack_tx.send(ready_head, ready_arr)  # started before the launcher listened
+                next_ready = time.monotonic() + 1.0
+            if heard is not None and time.monotonic() - heard > WATCHDOG_S - WATCHDOG_CONFIRM_S:
                 if confirmed != heard:  # once per silence: if this process itself was
                     confirmed = heard  # starved, the beats queued in its socket come now
                     clock.wait(WATCHDOG_CONFIRM_S)
