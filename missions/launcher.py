@@ -25,10 +25,10 @@ lockstep a slow vehicle is waiting its turn, so the deadline adapts to load:
     answer of the last RECENT_BATCHES batches and the time the other vehicles took in this one,
 
 and a locally started vehicle whose process has used CPU within the last D seconds (it is
-computing, not frozen) gets until ``answer_timeout_s``.  ``--realtime`` uses the same rule:
-its lease is D (at least :data:`DEADLINE_MIN_S` after the clock message; a 1 s lease killed
-vehicles that a loaded machine had merely slowed down).  Liveliness tokens decide nothing (a foreign
-session can declare them).  The clock stops waiting for a lost vehicle, the next ``clock``
+computing, not frozen) gets until ``max(answer_timeout_s, 3 D)``.  ``--realtime`` uses the
+same rule: its lease is D (at least :data:`DEADLINE_MIN_S` after the clock message; a 1 s
+lease killed vehicles that a loaded machine had merely slowed down).  Liveliness tokens decide
+nothing (a foreign session can declare them).  The clock stops waiting for a lost vehicle, the next ``clock``
 tells the others (a presence change, as in-process), and its process is killed.  A scheduled
 failure (mission ``failures``) is reported by the vehicle itself in its ack.  The ground
 truth on ``truth/<id>`` feeds the same monitor and recorder as the in-process runner
@@ -683,11 +683,10 @@ def run_processes(
                     cpu.sample(now)
                 if waited > limit:
                     for vid in pending:
-                        if waited < opts.answer_timeout_s and cpu.busy_within(vid, now, limit):
+                        cap = max(opts.answer_timeout_s, 3 * limit)
+                        if waited < cap and cpu.busy_within(vid, now, limit):
                             continue  # computing: waiting its turn, not dead
-                        declare_lost(
-                            vid, K, f"no answer within {min(waited, opts.answer_timeout_s):.1f} s"
-                        )
+                        declare_lost(vid, K, f"no answer within {waited:.1f} s")
                 acks.wait(0.02)
             for vid in dead:
                 proc = team.procs.get(vid)
