@@ -108,7 +108,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"team{args.n}.yaml"
         path.write_text(yaml.safe_dump(generated_team(args.n, "pointmass", 30.0, None)))
-        start = 60.0 + 5.0 * args.n
+        start = 120.0 + 20.0 * args.n  # start-up is slow on a loaded machine
         print(f"{args.n} point-mass vehicles, {args.duration:.0f} s lockstep, machine as is:")
         team_run(path, args.duration, start)
         print(f"... with a CPU hog on each of {os.cpu_count()} cores:")
