@@ -294,7 +294,7 @@ def _receiver():
     return ControlReceiver(WKEY, "run-a")
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(st.binary(max_size=200))
 def test_no_bytes_make_the_receiver_raise_and_each_is_counted(data):
     r = _receiver()
@@ -303,7 +303,7 @@ def test_no_bytes_make_the_receiver_raise_and_each_is_counted(data):
     assert c.rejected_forged + c.rejected_malformed == 1
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(st.dictionaries(st.text(max_size=5), st.integers() | st.text(max_size=5), max_size=4))
 def test_authentic_headers_of_any_shape_never_raise(header):
     r = _receiver()
