@@ -75,6 +75,9 @@ def sigint_run(path: Path, after_s: float) -> None:
     team = out / "r" / "logs" / "team.json"
     while not team.exists() and proc.poll() is None:
         time.sleep(0.05)
+    if not team.exists():
+        print(f"  SIGINT run: the launcher ended before the team joined: {proc.stderr.read()}")
+        return
     pids = list(json.loads(team.read_text())["pids"].values())
     time.sleep(after_s)
     t = time.monotonic()
