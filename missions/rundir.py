@@ -123,6 +123,9 @@ def simulate(
     else:
         sc, log = score(result)
     if figures is not None:
+        from refswarm.missions.launcher import mark_uncollected
+
+        mark_uncollected(sc, log, figures)
         if interrupted:
             sc["passed"] = False
             sc["interrupted"] = True
