@@ -25,7 +25,7 @@ import bisect
 import numpy as np
 from refswarm.agents.plan import MissionState, TeamPlan, apply_decision
 from refswarm.comms.messages import Decision, quantised_digest
-from refswarm.dynamics.team_reference import team_rhs
+from refswarm.dynamics.team_reference import rk4_kernel
 
 NEW, DUPLICATE, PENDING, REPLAYED, STALE = "new", "duplicate", "pending", "replayed", "stale"
 
@@ -50,11 +50,54 @@ class Replica:
         self.diverged = False
         self.stale = 0
         self.replayed_ticks = 0
-        self._obst = plan.obstacles
+        d = plan.dim
+        self._obst = np.ascontiguousarray(plan.obstacles, dtype=float).reshape(-1, d)
+        self._gains = plan.params.gains
+        self._fpar = plan.params.packed
+        self._des = np.empty((3, 3, plan.n, d))
+        self._beta1 = np.empty((3, 1, 1))
+        self._carry_M: MissionState | None = None
+        self._carry_k = -1
 
     # ----------------------------------------------------------------- integration
-    def _rhs(self, t: float, X: np.ndarray, M: MissionState) -> np.ndarray:
-        return team_rhs(X, M.desired(t), self.plan.params, M.beta(t), M.pair_mask, self._obst)
+    def _fill_desired(self, e: int, t: float, M: MissionState) -> None:
+        """Desired triple of every vehicle at ``t`` into ``self._des[e]`` (one call per
+        trajectory group of ``M``; a group holding the whole team is a broadcast)."""
+        des = self._des[e]
+        n = self.plan.n
+        for tr, idx in M._groups:
+            p, v, a = tr(t)
+            if idx.size == n:
+                des[0] = p
+                des[1] = v
+                des[2] = a
+            else:
+                des[0, idx] = p
+                des[1, idx] = v
+                des[2, idx] = a
+
+    def _stage_inputs(self, k: int, M: MissionState) -> tuple[np.ndarray, np.ndarray]:
+        """Desired triples and ``beta`` at the three stage times ``t_k``, ``t_k + h/2``,
+        ``t_{k+1}`` of the RK4 step (``t`` always from the integer tick).  The values at
+        ``t_{k+1}`` are those of the next step's ``t_k`` when the mission state is the same
+        object (pure functions of ``(M, t)``: the same bits), so they are carried over."""
+        h = self.plan.dt
+        times = (k * h, k * h + 0.5 * h, (k + 1) * h)
+        if self._carry_M is M and self._carry_k == k:
+            self._des[0] = self._des[2]
+        else:
+            self._fill_desired(0, times[0], M)
+        self._fill_desired(1, times[1], M)
+        self._fill_desired(2, times[2], M)
+        self._carry_M, self._carry_k = M, k + 1
+        if M._uniform:
+            betas = self._beta1
+            betas[0, 0, 0] = M.beta_scalar(times[0])
+            betas[1, 0, 0] = M.beta_scalar(times[1])
+            betas[2, 0, 0] = M.beta_scalar(times[2])
+        else:
+            betas = np.ascontiguousarray(np.stack([M.beta(t) for t in times]), dtype=float)
+        return self._des, betas
 
     def _apply_due(self) -> None:
         """Fold the decisions stamped exactly ``k`` into the mission state."""
@@ -64,21 +107,29 @@ class Replica:
             i += 1
 
     def step(self) -> None:
-        """``X[k+1] = Phi(X[k], k, M[k])`` (one RK4 step) and ``k += 1``."""
+        """``X[k+1] = Phi(X[k], k, M[k])`` (one RK4 step, compiled) and ``k += 1``."""
         self._apply_due()
-        h = self.plan.dt
         k = self.k
-        t = k * h
         M = self.state
-        X = self.X
-        k1 = self._rhs(t, X, M)
-        k2 = self._rhs(t + 0.5 * h, X + (0.5 * h) * k1, M)
-        k3 = self._rhs(t + 0.5 * h, X + (0.5 * h) * k2, M)
-        k4 = self._rhs((k + 1) * h, X + h * k3, M)
-        self.X = X + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        self.acc = k1[:, self.plan.dim :]
+        des, betas = self._stage_inputs(k, M)
+        X_new = np.empty_like(self.X)
+        acc = np.empty((self.plan.n, self.plan.dim))
+        rk4_kernel(
+            self.X,
+            self.plan.dt,
+            des,
+            self._gains,
+            self._fpar,
+            betas,
+            M.pair_mask,
+            self._obst,
+            X_new,
+            acc,
+        )
+        self.X = X_new
+        self.acc = acc
         self.k = k + 1
-        self._hist[self.k % (self.H + 1)] = self.X
+        self._hist[self.k % (self.H + 1)] = X_new
 
     def advance_to(self, k: int) -> None:
         while self.k < k:

@@ -34,8 +34,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from refswarm.agents.plan import Action, TaskDef, TeamPlan  # noqa: E402
 from refswarm.agents.replica import Replica  # noqa: E402
-from refswarm.dynamics.team_reference import ReferenceParameters, collision_force_loop  # noqa: E402
+from refswarm.dynamics.team_reference import ReferenceParameters  # noqa: E402
 from refswarm.dynamics.trajectories import Sinusoid  # noqa: E402
+
+from tests.dynamics.team_reference_oracle import collision_force_loop  # noqa: E402
 
 
 def make_plan(n: int) -> TeamPlan:

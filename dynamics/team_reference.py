@@ -1,74 +1,48 @@
-"""The team reference system of Chapter 10, (10.1)-(10.8), vectorised over the team.
+"""The team reference system of Chapter 10, (10.1)-(10.8), compiled over the team.
 
 Each vehicle ``i`` has a virtual unit-mass vehicle with state ``x_ri = [eta_ri, deta_ri]``
-(2-D as in the dissertation, or 3-D).  In the spec's corrected first-order form (10.5)-(10.6)
+(2-D as in the dissertation, or 3-D).  In the corrected first-order form of (10.5)-(10.6)
+(``docs/`` reconstruction: the avoidance terms act on the acceleration)
 
     d eta_ri / dt  = deta_ri
     d deta_ri / dt = dd eta_di + A_ri (deta_di - deta_ri) + Omega_0i^2 (eta_di - eta_ri)
                      + f_c,i + f_o,i
 
 which is (10.1) driven by the reference input (10.4), ``A_ri = 2 zeta_i omega_0i I`` and
-``Omega_0i^2 = omega_0i^2 I`` (10.2).  The printed (10.6) is garbled (block-diagonal, a minus on
-``B_r``); the spec's §2.3 reconstruction is used: the avoidance terms act on the acceleration.
+``Omega_0i^2 = omega_0i^2 I`` (10.2).
 
 * Collision force (10.7): ``f_c,i = sum_j phi_s(d_ij) u_ij`` with
   ``phi(d) = alpha/d^6 + beta/d^12`` (positive = repulsive), ``u_ij`` the unit vector from
   ``j`` to ``i``, force-shifted at the cut-off ``r_c``: ``phi_s = phi(d) - phi(r_c)`` for
   ``d < r_c``, 0 beyond.  ``beta`` may differ per pair (a symmetric matrix) so that a task
-  can change the spacing of a subset (spec §3.3, the investigators' ``beta_inv``).
+  can change the spacing of a subset (the investigators' ``beta_inv``).
 * Obstacle force (10.8): ``f_o,i = sum_j gamma (1/d_oj^2 - 1/R_o^2) (eta_ri - p_oj)/d_oj`` for
-  ``d_oj < R_o`` (force-shifted activation radius, spec §2.5).
+  ``d_oj < R_o`` (force-shifted activation radius).
 
-All pair sums are numpy reductions (no BLAS, whose summation order may depend on threads)
-over arrays of a fixed shape in vehicle order, so two replicas holding the same state and
-mission state compute the same bits (spec §4.5).  Teams larger than ``DENSE_MAX_N`` use the
-condensed pair list of ``scipy.spatial.distance.pdist`` (about 2.5x faster at n = 64).
+The hot path is one numba kernel, :func:`rk4_kernel`: the four stages of a classical RK4 step
+of the whole team, fused, with pair, damping and obstacle forces and the limits evaluated by
+plain loops in a fixed order (pairs ``i < j`` in row order, each pair added to ``i`` and
+subtracted from ``j``, so row ``i`` always sums ``j = 0, 1, ..., n-1``).  Determinism contract
+(``docs/determinism.md``): no ``fastmath`` (no reassociation, no FMA contraction), no
+``parallel``, only ``+ - * /`` and ``sqrt`` (correctly rounded), ``cache=True``.  Two replicas
+holding the same state and mission state therefore compute the same bits.  The numpy form this
+replaced is kept, as the test oracle only, in ``tests/dynamics/team_reference_oracle.py``.
 Inactive (lost) vehicles stay in the arrays and are masked out.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.distance import pdist
+from numba import njit
 
-#: Distance floor of the force evaluation (spec §2.4): only prevents division by zero.
+#: Distance floor of the force evaluation: only prevents division by zero.
 D_FLOOR = 1e-3
-#: Above this team size the pair sums use the condensed (upper-triangle) form.
-DENSE_MAX_N = 24
-_TRI: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
-
-def upper_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Row and column indices of the pairs ``i < j`` in ``pdist`` order (cached)."""
-    tri = _TRI.get(n)
-    if tri is None:
-        tri = _TRI[n] = np.triu_indices(n, 1)
-    return tri
-
-
-_PAIRS: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
-_MASK_CACHE: list = [None, None]
-
-
-def _pairs(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``(i, j, flat index of (i, j), flat index of (j, i))`` of the pairs ``i < j`` (cached)."""
-    got = _PAIRS.get(n)
-    if got is None:
-        ti, tj = upper_pairs(n)
-        got = _PAIRS[n] = (ti, tj, ti * n + tj, tj * n + ti)
-    return got
-
-
-def _condensed_mask(pair_mask: np.ndarray, ti: np.ndarray, tj: np.ndarray) -> np.ndarray:
-    """``pair_mask[ti, tj]``, cached for the last mask object seen (masks are rebuilt, never
-    modified in place, when the active set changes: :class:`refswarm.agents.plan.MissionState`)."""
-    if _MASK_CACHE[0] is pair_mask and _MASK_CACHE[1].shape == ti.shape:
-        return _MASK_CACHE[1]
-    cm = pair_mask[ti, tj]
-    _MASK_CACHE[0], _MASK_CACHE[1] = pair_mask, cm
-    return cm
+# indices of the packed float parameters of the kernels (``ReferenceParameters.packed``)
+_ALPHA, _RCUT, _CDAMP, _RDAMP, _GAMMA, _ROBST, _AMAX, _VMAX = range(8)
 
 
 @dataclass(frozen=True)
@@ -76,7 +50,7 @@ class ReferenceParameters:
     """Static parameters of the team reference systems (10.2)-(10.3), (10.7)-(10.8).
 
     ``zeta`` and ``omega0`` are per vehicle (shape (n,)); ``alpha`` is shared; the current
-    ``beta`` is part of the mission state because a decision may ramp it (spec §3.1).
+    ``beta`` is part of the mission state because a decision may ramp it.
     """
 
     zeta: np.ndarray
@@ -112,6 +86,21 @@ class ReferenceParameters:
         object.__setattr__(self, "omega0", w)
         object.__setattr__(self, "damping", (2.0 * z * w)[:, None])  # A_ri (10.2)
         object.__setattr__(self, "stiffness", (w * w)[:, None])  # Omega_0i^2 (10.2)
+        gains = np.ascontiguousarray(np.stack([2.0 * z * w, w * w]))
+        object.__setattr__(self, "gains", gains)
+        packed = np.array(
+            [
+                self.alpha,
+                self.r_cut,
+                self.closing_damping,
+                self.r_damping,
+                self.gamma,
+                self.r_obstacle,
+                0.0 if self.accel_max is None else self.accel_max,
+                0.0 if self.speed_max is None else self.speed_max,
+            ]
+        )
+        object.__setattr__(self, "packed", packed)
 
     @property
     def n(self) -> int:
@@ -122,6 +111,191 @@ class ReferenceParameters:
         return self.accel_max is not None
 
 
+# ------------------------------------------------------------------ compiled kernels
+@njit(cache=True, error_model="numpy")
+def _pair_forces(pos, vel, alpha, beta, r_cut, c_damp, r_damp, mask, out):  # pragma: no cover
+    """``out += f_c`` (10.7) and, if ``c_damp > 0``, the closing damping (one pass over pairs).
+
+    ``beta`` is (1, 1) (shared) or (n, n) (per pair, symmetric).  The third coordinate is
+    used only when ``pos`` is 3-D (scalars, no scratch array, so the loop stays in registers).
+    """
+    n, dim = pos.shape
+    three = dim == 3
+    rc2 = 1.0 / (r_cut * r_cut)
+    rc6 = rc2 * rc2 * rc2
+    rcut2 = r_cut * r_cut
+    damp = c_damp > 0.0
+    rd2 = r_damp * r_damp
+    ird2 = 1.0 / rd2
+    r2max = max(rcut2, rd2) if damp else rcut2
+    shared = beta.shape[0] == 1
+    b = beta[0, 0]
+    shift_shared = alpha * rc6 + b * (rc6 * rc6)
+    for i in range(n):
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        zi = pos[i, 2] if three else 0.0
+        for j in range(i + 1, n):
+            if not mask[i, j]:
+                continue
+            dx = xi - pos[j, 0]
+            dy = yi - pos[j, 1]
+            d2 = dx * dx + dy * dy
+            dz = 0.0
+            if three:
+                dz = zi - pos[j, 2]
+                d2 += dz * dz
+            if d2 >= r2max:
+                continue
+            inv = 1.0 / max(math.sqrt(d2), D_FLOOR)
+            w = 0.0
+            if d2 < rcut2:
+                inv2 = inv * inv
+                inv6 = inv2 * inv2 * inv2
+                if shared:
+                    w = (inv6 * (alpha + b * inv6) - shift_shared) * inv
+                else:
+                    bij = beta[i, j]
+                    w = (inv6 * (alpha + bij * inv6) - (alpha * rc6 + bij * (rc6 * rc6))) * inv
+            if damp and d2 < rd2:
+                s = (vel[i, 0] - vel[j, 0]) * dx + (vel[i, 1] - vel[j, 1]) * dy
+                if three:
+                    s += (vel[i, 2] - vel[j, 2]) * dz
+                s *= inv
+                if s < 0.0:
+                    u = 1.0 - d2 * ird2
+                    w += (c_damp * (u * u)) * (-s) * inv
+            fx = w * dx
+            fy = w * dy
+            out[i, 0] += fx
+            out[j, 0] -= fx
+            out[i, 1] += fy
+            out[j, 1] -= fy
+            if three:
+                fz = w * dz
+                out[i, 2] += fz
+                out[j, 2] -= fz
+
+
+@njit(cache=True, error_model="numpy")
+def _obstacle_forces(pos, obstacles, gamma, r_obstacle, out):  # pragma: no cover
+    """``out += f_o`` (10.8), obstacles in their order for every reference."""
+    n, dim = pos.shape
+    ro2 = r_obstacle * r_obstacle
+    iro2 = 1.0 / ro2
+    for i in range(n):
+        for o in range(obstacles.shape[0]):
+            d2 = 0.0
+            for k in range(dim):
+                dx = pos[i, k] - obstacles[o, k]
+                d2 += dx * dx
+            if d2 >= ro2:
+                continue
+            d2 = max(d2, D_FLOOR * D_FLOOR)
+            w = gamma * (1.0 / d2 - iro2) / math.sqrt(d2)
+            for k in range(dim):
+                out[i, k] += w * (pos[i, k] - obstacles[o, k])
+
+
+@njit(cache=True, error_model="numpy")
+def _limit(acc, vel, accel_max, speed_max):  # pragma: no cover
+    """In place: :func:`limit_acceleration` (``speed_max <= 0``: no speed governor)."""
+    n, dim = acc.shape
+    iam2 = 1.0 / (accel_max * accel_max)
+    for i in range(n):
+        if speed_max > 0.0:
+            v2 = 0.0
+            for k in range(dim):
+                v2 += vel[i, k] * vel[i, k]
+            r2 = v2 * (1.0 / (speed_max * speed_max))
+            r4 = r2 * r2
+            gov = (accel_max / speed_max) * (r4 * r2) * math.sqrt(r2)
+            for k in range(dim):
+                acc[i, k] = acc[i, k] - gov * vel[i, k]
+        a2 = 0.0
+        for k in range(dim):
+            a2 += acc[i, k] * acc[i, k]
+        q = a2 * iam2
+        scale = 1.0 / math.sqrt(math.sqrt(1.0 + q * q))
+        for k in range(dim):
+            acc[i, k] = acc[i, k] * scale
+
+
+@njit(cache=True, error_model="numpy")
+def _acceleration(X, dim, des, gains, fpar, beta, mask, obstacles, acc):  # pragma: no cover
+    """``acc`` = (10.1)+(10.4)+(10.7)+(10.8) (+ damping, limits) at the stacked state ``X``.
+
+    ``des`` is (3, n, dim): desired position, velocity, acceleration.
+    """
+    n = X.shape[0]
+    pos = X[:, :dim]
+    vel = X[:, dim:]
+    for i in range(n):
+        a_i = gains[0, i]
+        w2 = gains[1, i]
+        for k in range(dim):
+            acc[i, k] = (
+                des[2, i, k] + a_i * (des[1, i, k] - vel[i, k]) + w2 * (des[0, i, k] - pos[i, k])
+            )
+    _pair_forces(pos, vel, fpar[_ALPHA], beta, fpar[_RCUT], fpar[_CDAMP], fpar[_RDAMP], mask, acc)
+    if obstacles.shape[0] > 0:
+        _obstacle_forces(pos, obstacles, fpar[_GAMMA], fpar[_ROBST], acc)
+    if fpar[_AMAX] > 0.0:
+        _limit(acc, vel, fpar[_AMAX], fpar[_VMAX])
+
+
+@njit(cache=True, error_model="numpy")
+def rk4_kernel(X, h, des, gains, fpar, betas, mask, obstacles, X_new, acc0):  # pragma: no cover
+    """One classical RK4 step of the team, ``X_new = X + h/6 (k1 + 2 k2 + 2 k3 + k4)``.
+
+    ``des`` is (3, 3, n, dim): the desired triple at ``t``, ``t + h/2`` and ``t + h``;
+    ``betas`` is (3, 1, 1) or (3, n, n): ``beta`` at the same three times.  ``acc0`` receives
+    the accelerations of the first stage (the reference acceleration at ``t``).
+    """
+    n, m = X.shape
+    dim = m // 2
+    k1 = np.empty((n, m))
+    k2 = np.empty((n, m))
+    k3 = np.empty((n, m))
+    k4 = np.empty((n, m))
+    Xs = np.empty((n, m))
+    acc = np.empty((n, dim))
+    stages = (k1, k2, k3, k4)
+    for s in range(4):
+        ks = stages[s]
+        if s == 0:
+            Xs[:, :] = X
+        else:
+            c = h if s == 3 else 0.5 * h
+            kp = stages[s - 1]
+            for i in range(n):
+                for k in range(m):
+                    Xs[i, k] = X[i, k] + c * kp[i, k]
+        e = 0 if s == 0 else (2 if s == 3 else 1)
+        _acceleration(Xs, dim, des[e], gains, fpar, betas[e], mask, obstacles, acc)
+        for i in range(n):
+            for k in range(dim):
+                ks[i, k] = Xs[i, dim + k]
+                ks[i, dim + k] = acc[i, k]
+    h6 = h / 6.0
+    for i in range(n):
+        for k in range(m):
+            X_new[i, k] = X[i, k] + h6 * (((k1[i, k] + 2.0 * k2[i, k]) + 2.0 * k3[i, k]) + k4[i, k])
+        for k in range(dim):
+            acc0[i, k] = k1[i, dim + k]
+
+
+# ------------------------------------------------------------------ array API
+def _beta_array(beta) -> np.ndarray:
+    if np.ndim(beta) == 0:
+        return np.full((1, 1), float(beta))
+    return np.ascontiguousarray(beta, dtype=float)
+
+
+def _mask(pair_mask: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(pair_mask, dtype=np.bool_)
+
+
 def limit_acceleration(
     acc: np.ndarray, vel: np.ndarray, accel_max: float, speed_max: float | None
 ) -> np.ndarray:
@@ -129,7 +303,7 @@ def limit_acceleration(
 
     EXTENSION (not in Chapter 10, whose simulations assume perfect tracking): the
     reference systems are given the vehicles' limits so that what they ask is flyable
-    (spec §1.6: the separation "can be adjusted in function of the tracking performance").
+    (the separation "can be adjusted in function of the tracking performance", §10.3).
     With ``a`` the acceleration of (10.1)+(10.4)+(10.7)+(10.8), optionally minus the speed
     governor ``g = accel_max (|v|/v_max)^8 v/|v|`` (negligible below ``v_max``: 4 % of
     ``accel_max`` at 0.67 ``v_max``; it equals ``accel_max`` at ``v_max``),
@@ -139,26 +313,13 @@ def limit_acceleration(
     so ``|a_lim| < a_max`` always, ``a_lim = a (1 - O((|a|/a_max)^4))`` for small ``a``
     (0.3 % smaller at a third of ``a_max``), and the map is C^infinity.  Only
     multiplications, additions, divisions and ``sqrt`` (correctly rounded in IEEE 754) are
-    used, in a fixed order, so every replica computes the same bits (spec §4.5).  The speed
-    limit is soft: under a push much larger than ``a_max`` the speed settles where the
-    governor balances it (1.8 ``v_max`` for a push of 100 ``a_max``).
+    used, in a fixed order, so every replica computes the same bits.  The speed limit is soft:
+    under a push much larger than ``a_max`` the speed settles where the governor balances it
+    (1.8 ``v_max`` for a push of 100 ``a_max``).
     """
-    d = acc.shape[1]
-    if speed_max is not None:
-        v2 = vel[:, 0] * vel[:, 0]
-        for k in range(1, d):
-            v2 = v2 + vel[:, k] * vel[:, k]
-        r2 = v2 * (1.0 / (speed_max * speed_max))
-        r4 = r2 * r2
-        # a_max r^8 / |v| = a_max r^7 / v_max (no division by |v|)
-        gov = (accel_max / speed_max) * (r4 * r2) * np.sqrt(r2)
-        acc = acc - gov[:, None] * vel
-    a2 = acc[:, 0] * acc[:, 0]
-    for k in range(1, d):
-        a2 = a2 + acc[:, k] * acc[:, k]
-    q = a2 * (1.0 / (accel_max * accel_max))
-    scale = 1.0 / np.sqrt(np.sqrt(1.0 + q * q))
-    return acc * scale[:, None]
+    out = np.array(acc, dtype=float, order="C")
+    _limit(out, np.ascontiguousarray(vel, dtype=float), float(accel_max), float(speed_max or 0.0))
+    return out
 
 
 def pair_potential_zero(alpha: float, beta: float) -> float:
@@ -174,61 +335,21 @@ def phi(d: np.ndarray | float, alpha: float, beta) -> np.ndarray:
 
 
 def collision_force(
-    pos: np.ndarray,
-    alpha: float,
-    beta,
-    r_cut: float,
-    pair_mask: np.ndarray,
+    pos: np.ndarray, alpha: float, beta, r_cut: float, pair_mask: np.ndarray
 ) -> np.ndarray:
-    """Sum of the force-shifted pair forces (10.7) on every reference position.
+    """Sum of the force-shifted pair forces (10.7) on every reference position, (n, dim).
 
-    Parameters
-    ----------
-    pos : ndarray (n, dim)
-        Reference positions.
-    alpha : float
-        ``d^-6`` coefficient (negative: Van der Waals-like attraction).
-    beta : float or ndarray (n, n)
-        ``d^-12`` coefficient, shared or per pair (symmetric).
-    r_cut : float
-        Cut-off radius; the force is shifted by ``phi(r_cut)`` so it is continuous there.
-    pair_mask : ndarray (n, n) of bool
-        Pairs that interact (both active, ``i != j``).
-
-    Returns
-    -------
-    ndarray (n, dim)
-        ``f_c,i``; pairwise antisymmetric, so the forces sum to zero (centroid property §2.2).
+    ``beta`` is shared (a float) or per pair (a symmetric (n, n) array); ``pair_mask`` (n, n)
+    marks the pairs that interact (both active, ``i != j``).  Pairwise antisymmetric, so the
+    forces sum to zero (the centroid property of §10.2).
     """
-    n = pos.shape[0]
-    rc2 = 1.0 / (r_cut * r_cut)
-    rc6 = rc2 * rc2 * rc2
-    if n > DENSE_MAX_N:
-        # condensed pairs i < j (scipy's pdist, correctly rounded sqrt), then
-        # f_i = sum_j w_ij (p_i - p_j) = (sum_j w_ij) p_i - sum_j w_ij p_j
-        ti, tj, flat_u, flat_l = _pairs(n)
-        d = pdist(pos)
-        near = _condensed_mask(pair_mask, ti, tj) & (d < r_cut)
-        inv = 1.0 / np.maximum(d, D_FLOOR)
-        inv2 = inv * inv
-        inv6 = inv2 * inv2 * inv2
-        b = beta if np.ndim(beta) == 0 else beta[ti, tj]
-        w = (inv6 * (alpha + b * inv6) - (alpha * rc6 + b * (rc6 * rc6))) * inv * near
-        W = np.zeros((n, n))  # scipy's squareform(w), without its per-call checks
-        Wf = W.reshape(-1)
-        Wf[flat_u] = w
-        Wf[flat_l] = w
-        return W.sum(axis=1)[:, None] * pos - np.einsum("ij,jk->ik", W, pos)
-    diff = pos[:, None, :] - pos[None, :, :]
-    d2 = np.einsum("ijk,ijk->ij", diff, diff)
-    near = pair_mask & (d2 < r_cut * r_cut)
-    inv = 1.0 / np.sqrt(np.maximum(d2, D_FLOOR * D_FLOOR))
-    inv2 = inv * inv
-    inv6 = inv2 * inv2 * inv2
-    # phi_s(d) / d = (alpha (d^-6 - rc^-6) + beta (d^-12 - rc^-12)) / d
-    phi_s = inv6 * (alpha + beta * inv6) - (alpha * rc6 + beta * (rc6 * rc6))
-    w = (phi_s * inv) * near
-    return np.einsum("ij,ijk->ik", w, diff)
+    pos = np.ascontiguousarray(pos, dtype=float)
+    out = np.zeros_like(pos)
+    vel = np.zeros_like(pos)
+    _pair_forces(
+        pos, vel, float(alpha), _beta_array(beta), float(r_cut), 0.0, 1.0, _mask(pair_mask), out
+    )
+    return out
 
 
 def closing_damping_force(
@@ -244,42 +365,39 @@ def closing_damping_force(
     position-only law (10.7) is steep only below about 1 m, and a 5 m/s head-on crossing
     needs about 3 m to stop at 2 m/s^2 per vehicle.  Separating pairs are not touched.  The
     pair terms are antisymmetric (``s_ji = s_ij``, ``u_ji = -u_ij``), so the forces sum to
-    zero and the centroid property (spec §2.2) is kept.
+    zero and the centroid property is kept.
     """
-    diff = pos[:, None, :] - pos[None, :, :]
-    dv = vel[:, None, :] - vel[None, :, :]
-    d2 = np.einsum("ijk,ijk->ij", diff, diff)
-    near = pair_mask & (d2 < r_damping * r_damping)
-    inv = 1.0 / np.sqrt(np.maximum(d2, D_FLOOR * D_FLOOR))
-    s = np.einsum("ijk,ijk->ij", dv, diff) * inv
-    u = 1.0 - d2 * (1.0 / (r_damping * r_damping))
-    w = (c * (u * u)) * np.maximum(-s, 0.0) * near
-    return np.einsum("ij,ijk->ik", w * inv, diff)
+    pos = np.ascontiguousarray(pos, dtype=float)
+    out = np.zeros_like(pos)
+    # alpha = beta = 0: the (10.7) weight is exactly 0, only the damping is added
+    _pair_forces(
+        pos,
+        np.ascontiguousarray(vel, dtype=float),
+        0.0,
+        np.zeros((1, 1)),
+        1.0,
+        float(c),
+        float(r_damping),
+        _mask(pair_mask),
+        out,
+    )
+    return out
 
 
 def obstacle_force(
     pos: np.ndarray, obstacles: np.ndarray, gamma: float, r_obstacle: float
-) -> np.ndarray | None:
+) -> np.ndarray:
     """Sum of the force-shifted obstacle forces (10.8) on every reference position.
 
     ``gamma (1/d^2 - 1/R_o^2)`` along the unit vector from the obstacle to the reference,
-    for ``d < R_o`` (``None`` when no obstacle is in range: the force is zero); ``obstacles``
-    is (m, dim) (an a-priori map, activated by the reference's
-    own distance, so every replica evaluates it identically: spec §2.5).
+    for ``d < R_o``; ``obstacles`` is (m, dim) (an a-priori map, activated by the reference's
+    own distance, so every replica evaluates it identically).
     """
-    if obstacles.shape[0] == 0:
-        return None
-    diff = pos[:, None, :] - obstacles[None, :, :]
-    d2 = diff[..., 0] * diff[..., 0]
-    for k in range(1, pos.shape[1]):
-        d2 = d2 + diff[..., k] * diff[..., k]
-    near = d2 < r_obstacle * r_obstacle
-    if not near.any():
-        return None  # no obstacle in range: the force is exactly zero
-    d2 = np.maximum(d2, D_FLOOR * D_FLOOR)
-    mag = gamma * (1.0 / d2 - 1.0 / (r_obstacle * r_obstacle))
-    w = np.where(near, mag / np.sqrt(d2), 0.0)
-    return np.einsum("ij,ijk->ik", w, diff)
+    pos = np.ascontiguousarray(pos, dtype=float)
+    out = np.zeros_like(pos)
+    obst = np.ascontiguousarray(obstacles, dtype=float).reshape(-1, pos.shape[1])
+    _obstacle_forces(pos, obst, float(gamma), float(r_obstacle), out)
+    return out
 
 
 def team_acceleration(
@@ -296,22 +414,14 @@ def team_acceleration(
     ``X`` is (n, 2 dim) with rows ``[eta_ri, deta_ri]``; ``desired`` is the triple
     ``(eta_d, deta_d, ddeta_d)``, each (n, dim).
     """
+    X = np.ascontiguousarray(X, dtype=float)
     d = params.dim
-    pos = X[:, :d]
-    vel = X[:, d:]
-    pd, vd, ad = desired
-    acc = ad + params.damping * (vd - vel) + params.stiffness * (pd - pos)
-    acc = acc + collision_force(pos, params.alpha, beta, params.r_cut, pair_mask)
-    if params.closing_damping > 0.0:
-        acc = acc + closing_damping_force(
-            pos, vel, params.closing_damping, params.r_damping, pair_mask
-        )
-    if obstacles.shape[0]:
-        fo = obstacle_force(pos, obstacles, params.gamma, params.r_obstacle)
-        if fo is not None:  # skipping "+ 0.0" changes no bit (except -0.0 -> +0.0)
-            acc = acc + fo
-    if params.accel_max is not None:
-        acc = limit_acceleration(acc, vel, params.accel_max, params.speed_max)
+    acc = np.empty((X.shape[0], d))
+    des = np.ascontiguousarray(np.stack(desired), dtype=float)
+    obst = np.ascontiguousarray(obstacles, dtype=float).reshape(-1, d)
+    _acceleration(
+        X, d, des, params.gains, params.packed, _beta_array(beta), _mask(pair_mask), obst, acc
+    )
     return acc
 
 
@@ -325,48 +435,46 @@ def team_rhs(
 ) -> np.ndarray:
     """``dX/dt`` of (10.5)-(10.6) (corrected form), shape (n, 2 dim)."""
     d = params.dim
-    out = np.empty_like(X)
+    out = np.empty_like(X, dtype=float)
     out[:, :d] = X[:, d:]
     out[:, d:] = team_acceleration(X, desired, params, beta, pair_mask, obstacles)
     return out
 
 
-def collision_force_loop(pos, alpha: float, beta, r_cut: float, pair_mask) -> np.ndarray:
-    """The same (10.7) as :func:`collision_force`, written as a plain per-pair Python loop.
+def team_rk4_step(
+    X: np.ndarray,
+    h: float,
+    desired: np.ndarray,
+    params: ReferenceParameters,
+    betas: np.ndarray,
+    pair_mask: np.ndarray,
+    obstacles: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One RK4 step of (10.5)-(10.6): ``(X[k+1], acceleration at t_k)``.
 
-    Only for the benchmark and as an independent check of the vectorised form.
+    ``desired`` is (3, 3, n, dim) (the desired triple at ``t``, ``t + h/2``, ``t + h``) and
+    ``betas`` (3, 1, 1) or (3, n, n), C-contiguous float arrays; ``obstacles`` is (m, dim).
     """
-    n, dim = pos.shape
-    out = np.zeros((n, dim))
-    rc6 = 1.0 / r_cut**6
-    for i in range(n):
-        for j in range(n):
-            if i == j or not pair_mask[i, j]:
-                continue
-            dx = [pos[i, k] - pos[j, k] for k in range(dim)]
-            d2 = sum(c * c for c in dx)
-            if d2 >= r_cut * r_cut:
-                continue
-            d2 = max(d2, D_FLOOR * D_FLOOR)
-            b = beta if np.ndim(beta) == 0 else beta[i, j]
-            inv6 = 1.0 / (d2 * d2 * d2)
-            ph = alpha * (inv6 - rc6) + b * (inv6 * inv6 - rc6 * rc6)
-            w = ph / d2**0.5
-            for k in range(dim):
-                out[i, k] += w * dx[k]
-    return out
+    X_new = np.empty_like(X)
+    acc = np.empty((X.shape[0], params.dim))
+    rk4_kernel(X, h, desired, params.gains, params.packed, betas, pair_mask, obstacles, X_new, acc)
+    return X_new, acc
 
+
+KERNELS = (_pair_forces, _obstacle_forces, _limit, _acceleration, rk4_kernel)
 
 __all__ = [
     "D_FLOOR",
+    "KERNELS",
     "ReferenceParameters",
     "closing_damping_force",
     "collision_force",
-    "collision_force_loop",
     "limit_acceleration",
     "obstacle_force",
     "pair_potential_zero",
     "phi",
+    "rk4_kernel",
     "team_acceleration",
     "team_rhs",
+    "team_rk4_step",
 ]

@@ -1,4 +1,5 @@
-"""Team reference system (10.1)-(10.8): vectorised forces, symmetry, cut-offs, ramps."""
+"""Team reference system (10.1)-(10.8): the compiled kernels against the numpy oracle,
+symmetry, cut-offs, ramps."""
 
 import numpy as np
 import pytest
@@ -8,17 +9,18 @@ from refswarm.comms.messages import Decision
 from refswarm.dynamics.team_reference import (
     ReferenceParameters,
     collision_force,
-    collision_force_loop,
     obstacle_force,
     pair_potential_zero,
     phi,
 )
 from refswarm.dynamics.trajectories import Line
 
+from tests.dynamics.team_reference_oracle import collision_force_loop
+
 
 @pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("n", [2, 5, 12, 40])
-def test_vectorised_force_equals_per_pair_loop(n, dim):
+def test_compiled_force_equals_per_pair_loop(n, dim):
     rng = np.random.default_rng(n * 10 + dim)
     pos = rng.uniform(-2.0, 2.0, (n, dim))
     mask = ~np.eye(n, dtype=bool)
@@ -160,62 +162,6 @@ def test_limited_reference_replicas_stay_bit_identical():
     assert np.array_equal(a.history(0, 400), b.history(0, 400))
     acc = np.diff(a.history(0, 400)[:, :, 2:], axis=0) / 0.01
     assert np.linalg.norm(acc, axis=-1).max() < 1.5
-
-
-def _collision_force_pdist(pos, alpha, beta, r_cut, pair_mask):
-    """The condensed path as first written (scipy pdist + squareform), kept to pin the bits."""
-    from refswarm.dynamics.team_reference import D_FLOOR, upper_pairs
-    from scipy.spatial.distance import pdist, squareform
-
-    tri = upper_pairs(pos.shape[0])
-    rc2 = 1.0 / (r_cut * r_cut)
-    rc6 = rc2 * rc2 * rc2
-    d = pdist(pos)
-    near = pair_mask[tri] & (d < r_cut)
-    inv = 1.0 / np.maximum(d, D_FLOOR)
-    inv2 = inv * inv
-    inv6 = inv2 * inv2 * inv2
-    b = beta if np.ndim(beta) == 0 else beta[tri]
-    w = (inv6 * (alpha + b * inv6) - (alpha * rc6 + b * (rc6 * rc6))) * inv * near
-    W = squareform(w)
-    return W.sum(axis=1)[:, None] * pos - np.einsum("ij,jk->ik", W, pos)
-
-
-@pytest.mark.parametrize("dim", [2, 3])
-def test_fast_condensed_force_is_bit_identical_to_the_pdist_form(dim, monkeypatch):
-    """The benchmark's speed-up must not change a single bit of any replica state."""
-    import refswarm.dynamics.team_reference as tr
-
-    rng = np.random.default_rng(dim)
-    n = 64
-    for trial in range(30):
-        pos = rng.normal(0.0, 10 ** rng.uniform(-0.5, 1.0), (n, dim))
-        mask = ~np.eye(n, dtype=bool)
-        mask[trial % n, :] = mask[:, trial % n] = False
-        beta = rng.uniform(0.3, 3.0, (n, n))
-        beta = 0.5 * (beta + beta.T)
-        for b in (0.5, beta):
-            assert np.array_equal(
-                tr.collision_force(pos, -0.5, b, 6.0, mask),
-                _collision_force_pdist(pos, -0.5, b, 6.0, mask),
-            )
-    # a whole replica run, new form vs the pdist form
-    params = ReferenceParameters(np.full(n, 0.9), np.full(n, 0.7), dim=dim)
-    v = np.zeros(dim)
-    v[0] = 1.0
-    path = Line(np.zeros(dim), v)
-    side = 8
-    X0 = np.zeros((n, 2 * dim))
-    X0[:, :2] = np.array([[i % side, i // side] for i in range(n)], float) - 3.5
-    X0[:, :dim] += rng.uniform(-0.05, 0.05, (n, dim))
-    obst = np.array([[3.0, 0.5] + [0.0] * (dim - 2)])
-    plan = TeamPlan(tuple(range(1, n + 1)), 0.01, params, 0.5, obst, X0, (path,) * n, {})
-    fast = Replica(plan, 50)
-    fast.advance_to(50)
-    monkeypatch.setattr(tr, "collision_force", _collision_force_pdist)
-    slow = Replica(plan, 50)
-    slow.advance_to(50)
-    assert np.array_equal(fast.history(0, 50), slow.history(0, 50))
 
 
 def test_closing_damping_is_antisymmetric_and_acts_only_on_closing_pairs():
