@@ -36,7 +36,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from refswarm.dynamics.compiled import export, kernel
 
 #: Distance floor of the force evaluation: only prevents division by zero.
 D_FLOOR = 1e-3
@@ -112,7 +112,14 @@ class ReferenceParameters:
 
 
 # ------------------------------------------------------------------ compiled kernels
-@njit(cache=True, error_model="numpy")
+#: X, h, desired, gains, packed floats, betas, pair mask, obstacles, X_new, acc0 (all C order)
+_RK4_SIGNATURE = (
+    "void(f8[:, ::1], f8, f8[:, :, :, ::1], f8[:, ::1], f8[::1], f8[:, :, ::1], b1[:, ::1],"
+    " f8[:, ::1], f8[:, ::1], f8[:, ::1])"
+)
+
+
+@kernel
 def _pair_forces(pos, vel, alpha, beta, r_cut, c_damp, r_damp, mask, out):  # pragma: no cover
     """``out += f_c`` (10.7) and, if ``c_damp > 0``, the closing damping (one pass over pairs).
 
@@ -177,7 +184,7 @@ def _pair_forces(pos, vel, alpha, beta, r_cut, c_damp, r_damp, mask, out):  # pr
                 out[j, 2] -= fz
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _obstacle_forces(pos, obstacles, gamma, r_obstacle, out):  # pragma: no cover
     """``out += f_o`` (10.8), obstacles in their order for every reference."""
     n, dim = pos.shape
@@ -197,7 +204,7 @@ def _obstacle_forces(pos, obstacles, gamma, r_obstacle, out):  # pragma: no cove
                 out[i, k] += w * (pos[i, k] - obstacles[o, k])
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _limit(acc, vel, accel_max, speed_max):  # pragma: no cover
     """In place: :func:`limit_acceleration` (``speed_max <= 0``: no speed governor)."""
     n, dim = acc.shape
@@ -221,7 +228,7 @@ def _limit(acc, vel, accel_max, speed_max):  # pragma: no cover
             acc[i, k] = acc[i, k] * scale
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _acceleration(X, dim, des, gains, fpar, beta, mask, obstacles, acc):  # pragma: no cover
     """``acc`` = (10.1)+(10.4)+(10.7)+(10.8) (+ damping, limits) at the stacked state ``X``.
 
@@ -244,7 +251,8 @@ def _acceleration(X, dim, des, gains, fpar, beta, mask, obstacles, acc):  # prag
         _limit(acc, vel, fpar[_AMAX], fpar[_VMAX])
 
 
-@njit(cache=True, error_model="numpy")
+@export("team_rk4", _RK4_SIGNATURE)
+@kernel
 def rk4_kernel(X, h, des, gains, fpar, betas, mask, obstacles, X_new, acc0):  # pragma: no cover
     """One classical RK4 step of the team, ``X_new = X + h/6 (k1 + 2 k2 + 2 k3 + k4)``.
 
@@ -461,11 +469,23 @@ def team_rk4_step(
     return X_new, acc
 
 
-KERNELS = (_pair_forces, _obstacle_forces, _limit, _acceleration, rk4_kernel)
+def warm_up() -> None:
+    """Compile (or load from the cache) every kernel of this module, with the argument types
+    of a run, on a two-vehicle team."""
+    X = np.array([[0.0, 0.0, 1.0, 0.0], [1.0, 0.5, 0.0, 0.0]])
+    params = ReferenceParameters(np.ones(2), np.ones(2), accel_max=2.0, speed_max=3.0)
+    mask = ~np.eye(2, dtype=bool)
+    obst = np.array([[0.5, 0.0]])
+    team_rk4_step(X, 0.01, np.zeros((3, 3, 2, 2)), params, np.full((3, 1, 1), 0.5), mask, obst)
+    team_acceleration(X, (np.zeros((2, 2)),) * 3, params, np.ones((2, 2)), mask, obst)
+    limit_acceleration(X[:, 2:], X[:, 2:], 2.0, None)
+    collision_force(X[:, :2], -0.5, 0.5, 6.0, mask)
+    closing_damping_force(X[:, :2], X[:, 2:], 1.0, 2.0, mask)
+    obstacle_force(X[:, :2], obst, 8.0, 4.0)
+
 
 __all__ = [
     "D_FLOOR",
-    "KERNELS",
     "ReferenceParameters",
     "closing_damping_force",
     "collision_force",
@@ -477,4 +497,5 @@ __all__ = [
     "team_acceleration",
     "team_rhs",
     "team_rk4_step",
+    "warm_up",
 ]

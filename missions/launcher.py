@@ -69,11 +69,34 @@ class LaunchOptions:
     external: tuple[int, ...] = ()  # vehicles started by hand (not by this launcher)
     run_id: str | None = None
     key: bytes | None = None
-    start_timeout_s: float = 60.0
+    start_timeout_s: float | None = None  # None: start_timeout(team size)
     answer_timeout_s: float = 30.0
     log_dir: Path | None = None
     python: str = sys.executable
     extra_args: dict[int, list[str]] = field(default_factory=dict)  # tests: bad arguments
+
+
+def start_timeout(n_vehicles: int, given: float | None = None) -> float:
+    """Seconds the launcher waits for every vehicle to join: ``given``, or 30 s plus 2 s per
+    vehicle (64 processes starting together on 2 loaded cores take tens of seconds)."""
+    return float(given) if given is not None else 30.0 + 2.0 * n_vehicles
+
+
+def prepare_kernels(env: dict, out=sys.stderr) -> str:
+    """Compile the kernels once, before any vehicle starts, so that no two vehicles compile
+    (``docs/performance.md``): build the ahead-of-time module (printing "compiling kernels,
+    once" the first time) and point the vehicles at it in ``env``; without a C toolchain,
+    warm numba's cache instead, which the vehicles then load.  Returns "aot" or "jit"."""
+    from refswarm.dynamics.compiled import AOT_ENV, ensure_aot, warm_jit
+
+    if env.get(AOT_ENV):
+        return "aot"
+    built = ensure_aot(out=out)
+    if built is not None:
+        env[AOT_ENV] = str(built)
+        return "aot"
+    warm_jit()
+    return "jit"
 
 
 def batch_ticks(links, ids, dt: float, realtime: bool) -> int:
@@ -241,6 +264,8 @@ def run_processes(
         env = dict(os.environ)
         env[KEY_ENV] = key.hex()
         env.setdefault("OPENBLAS_NUM_THREADS", "1")
+        figures["kernels"] = prepare_kernels(env)
+        t_spawn = time.monotonic()
         log_dir = opts.log_dir
         if log_dir is not None:
             log_dir.mkdir(parents=True, exist_ok=True)
@@ -283,7 +308,8 @@ def run_processes(
         samples = {}
         published = {vid: 0 for vid in ids}
         ready: set[int] = set()
-        deadline = time.monotonic() + opts.start_timeout_s
+        join_s = start_timeout(len(ids), opts.start_timeout_s)
+        deadline = time.monotonic() + join_s
         while len(ready) < len(ids):
             for vid, proc in team.procs.items():
                 if vid not in ready and proc.poll() is not None:
@@ -295,8 +321,7 @@ def run_processes(
             if time.monotonic() > deadline:
                 missing = sorted(set(ids) - ready)
                 raise LaunchError(
-                    f"vehicles {missing} did not join within {opts.start_timeout_s:.0f} s "
-                    f"(router {endpoint})"
+                    f"vehicles {missing} did not join within {join_s:.0f} s (router {endpoint})"
                 )
             acks.wait(0.1)
             for item in acks.drain():
@@ -308,6 +333,7 @@ def run_processes(
                     ready.add(head["id"])
                     rows[head["id"]] = np.array(arr["row"][0])
                     samples[head["id"]] = np.array(arr["sample"][0])
+        figures["join_s"] = round(time.monotonic() - t_spawn, 3)  # spawn to all ready
         team.take_alive()
         observe(scn, mon, 0, tail_from, np.array([rows[v] for v in ids]))
         record(rec, 0, np.array([samples[v] for v in ids]), len(ids), d)
@@ -548,4 +574,12 @@ def run_processes(
     return RunResult(scn, rec, mon, wall), figures
 
 
-__all__ = ["LaunchError", "LaunchOptions", "batch_ticks", "run_processes", "vehicle_command"]
+__all__ = [
+    "LaunchError",
+    "LaunchOptions",
+    "batch_ticks",
+    "prepare_kernels",
+    "run_processes",
+    "start_timeout",
+    "vehicle_command",
+]
