@@ -77,9 +77,9 @@ class LaunchOptions:
 
 
 def start_timeout(n_vehicles: int, given: float | None = None) -> float:
-    """Seconds the launcher waits for every vehicle to join: ``given``, or 30 s plus 2 s per
-    vehicle (64 processes starting together on 2 loaded cores take tens of seconds)."""
-    return float(given) if given is not None else 30.0 + 2.0 * n_vehicles
+    """Seconds the launcher waits for every vehicle to join: ``given``, or 30 s plus 3 s per
+    vehicle (64 processes starting together took 125 s on 2 cores at a load average of 50)."""
+    return float(given) if given is not None else 30.0 + 3.0 * n_vehicles
 
 
 def prepare_kernels(env: dict, out=sys.stderr) -> str:

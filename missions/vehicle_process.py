@@ -54,6 +54,73 @@ def team_key(text: str | None) -> bytes:
     return key
 
 
+#: What a vehicle process must not import (plotting, design, scoring, the JIT compiler).
+HEAVY_MODULES = (
+    "matplotlib",
+    "control",
+    "numba",
+    "llvmlite",
+    "refswarm.missions.scoring",
+    "refswarm.missions.plots",
+)
+
+
+def _seconds_since_process_start() -> float:
+    """Wall seconds since this process was created (Linux ``/proc``; 0.0 elsewhere)."""
+    try:
+        start_ticks = int(Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19])
+        uptime = float(Path("/proc/uptime").read_text().split()[0])
+        return max(0.0, uptime - start_ticks / os.sysconf("SC_CLK_TCK"))
+    except (OSError, ValueError, IndexError):
+        return 0.0
+
+
+def resident_mb() -> float:
+    """Current resident memory of this process (``/proc/self/statm``; 0.0 elsewhere)."""
+    try:
+        pages = int(Path("/proc/self/statm").read_text().split()[1])
+        return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):
+        return 0.0
+
+
+def footprint(ready_s: float, ready_cpu_s: float, ready_rss_mb: float) -> dict:
+    """Start-up time (process creation to ``ready``: wall and CPU seconds), resident memory
+    (at ``ready``, now and peak) and any heavy
+    module imported: the lean-vehicle figures (``docs/performance.md``)."""
+    import resource
+
+    peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return {
+        "ready_s": round(ready_s, 3),
+        "ready_cpu_s": round(ready_cpu_s, 3),
+        "ready_rss_mb": round(ready_rss_mb, 1),
+        "rss_mb": round(resident_mb(), 1),
+        "peak_rss_mb": round(peak_kb / 1024.0, 1),
+        "heavy_modules": [m for m in HEAVY_MODULES if m in sys.modules],
+    }
+
+
+#: How much lower than its Zenoh threads a vehicle's computing thread runs (``nice`` steps).
+COMPUTE_NICE = 5
+
+
+def compute_below_link(step: int = COMPUTE_NICE) -> bool:
+    """Lower the priority of the calling (computing) thread only, once the Zenoh session's
+    threads exist: on a loaded machine the session's keep-alives then still go out within
+    the lease, so a vehicle that is merely slow is not taken for lost (Linux: ``nice``
+    is per thread; elsewhere nothing is changed).  True if the priority was lowered."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        tid = threading.get_native_id()
+        now = os.getpriority(os.PRIO_PROCESS, tid)
+        os.setpriority(os.PRIO_PROCESS, tid, min(19, now + step))
+        return True
+    except OSError:
+        return False
+
+
 def _checkpoint(v, ep, k: int) -> tuple:
     """A copy of the vehicle (not of its link, plan or targets) to roll a speculative batch
     back to; the copy is exact (same bits), so a re-run is the run that would have been."""
@@ -142,6 +209,7 @@ def run_vehicle(args) -> int:
             file=sys.stderr,
         )
         return 2
+    compute_below_link()
     try:
         transport = ZenohTransport(bus, key, realtime=args.realtime)
         try:
@@ -175,6 +243,8 @@ def run_vehicle(args) -> int:
             {"row": tick_truth(v)[None], "sample": sample_truth(v, 0)[None]},
         )
         bus.put(f"ack/{me}", ready)
+        ready_s, ready_rss = _seconds_since_process_start(), resident_mb()
+        ready_cpu = time.process_time()
         started = False
         next_ready = time.monotonic() + 1.0
         k = 0
@@ -193,6 +263,10 @@ def run_vehicle(args) -> int:
                     continue  # not from our launcher
                 if head["type"] == "stop":
                     _close_bridge(bridge, args.id)  # before the launcher may end us
+                    print(
+                        f"refswarm vehicle {args.id}: footprint {footprint(ready_s, ready_cpu, ready_rss)}",
+                        flush=True,
+                    )
                     ep.flush()
                     h, arrays = summary(v, ep)
                     final = pack(wkey, h, arrays)
