@@ -1,0 +1,233 @@
+"""Swarm scale on 2 cores (issue 12): every goal of the issue's table, the numpy path and the
+compiled path side by side in one run, as ratios.
+
+Run from the repository root (``--quick`` skips the 64-vehicle and the 256-teammate rows)::
+
+    OPENBLAS_NUM_THREADS=1 nice -n 10 python benchmarks/scale.py [--quick] [--no-missions]
+
+1. One replica RK4 step (dt_ref 0.01 s) for 4/16/64/256 teammates: the numpy form (the test
+   oracle, ``tests/dynamics/team_reference_oracle.py``) and the compiled kernel, interleaved
+   rounds, CPU seconds per step (``time.process_time``), largest state difference.
+2. Vehicle-kind ticks (point mass full state and position-only, flyable quadrotor at 5 ms,
+   ``auv``): CPU per tick (these paths are not compiled yet: one column).
+3. Chapter 2 closed loop (Example 2.5.2, 20 s) fixed-step RK4 vs ``solve_ivp`` RK45, final-state
+   error of each against a DOP853 reference at rtol = atol = 1e-12.
+4. Missions, lockstep: target-detection in-process and over Zenoh; 16/32/64 ``ideal`` and 32
+   ``pointmass`` vehicles over Zenoh (one process each): clock-loop real-time factor, time to
+   get every vehicle ready, vehicles lost, and per process (each vehicle's footprint line):
+   start-up wall and CPU seconds, RSS at ready and peak, heavy modules imported.  One 4-vehicle
+   run with the JIT in every vehicle shows what the ahead-of-time module saves.
+5. Real-time decision latency p50/p99, 4 and 16 vehicles, loopback.
+
+All timings on this shared machine are noisy; the ratios of one run are what to quote.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from refswarm.agents.replica import Replica  # noqa: E402
+from refswarm.missions.build import Overrides  # noqa: E402
+from refswarm.missions.launcher import LaunchOptions, run_processes  # noqa: E402
+from refswarm.missions.rundir import LIBRARY  # noqa: E402
+
+from tests.dynamics import team_reference_oracle as oracle  # noqa: E402
+from tests.missions.test_scale import ideal_team  # noqa: E402
+
+
+def cpu_per_call(fn, budget_s: float = 0.6, min_calls: int = 5) -> float:
+    calls, t0 = 0, time.process_time()
+    while time.process_time() - t0 < budget_s or calls < min_calls:
+        fn()
+        calls += 1
+    return (time.process_time() - t0) / calls
+
+
+def replica_rows(sizes) -> None:
+    from replica_step import make_plan
+
+    print("== 1. replica RK4 step, dt_ref = 0.01 s (CPU per step; 3 interleaved rounds, best)")
+    print(
+        f"{'n':>5} {'numpy':>11} {'compiled':>11} {'speed-up':>9} {'x real time':>12} {'max|dX|':>9}"
+    )
+    for n in sizes:
+        plan = make_plan(n)
+        rep = Replica(plan, 10)
+        rep.step()
+        M = rep.state
+        X = [plan.X0.copy()]
+        k = [0]
+
+        def numpy_step():
+            X[0], _ = oracle.rk4_step(X[0], k[0], M, plan)  # noqa: B023
+            k[0] += 1  # noqa: B023
+
+        old, new = [], []
+        for _ in range(3):
+            old.append(cpu_per_call(numpy_step, 0.4 if n < 256 else 1.0))
+            new.append(cpu_per_call(rep.step, 0.4))
+        a, b = Replica(plan, 10), plan.X0.copy()
+        for j in range(50):
+            a.step()
+            b, _ = oracle.rk4_step(b, j, plan.initial_state(), plan)
+        err = float(np.max(np.abs(a.X - b)))
+        o, c = min(old), min(new)
+        print(
+            f"{n:5d} {o * 1e6:8.1f} us {c * 1e6:8.1f} us {o / c:8.1f}x {0.01 / c:11.0f}x {err:9.1e}"
+        )
+
+
+def kind_rows() -> None:
+    from refswarm.agents.vehicle_kinds import Setpoint, make_mover
+
+    print("\n== 2. vehicle-kind ticks (CPU per tick; not compiled: one column)")
+    sp = Setpoint(np.zeros(2), np.array([1.0, 0.0]), np.zeros(2), np.zeros(2))
+    for label, kind, dim, opts, goal in (
+        ("pointmass, full state (10 ms)", "pointmass", 2, {}, 50),
+        ("pointmass, position only (10 ms)", "pointmass", 2, {"position_only": 1}, 50),
+        ("auv (10 ms)", "auv", 2, {"seed": 1}, None),
+    ):
+        mv = make_mover(kind, dim, np.zeros(dim), np.array([1.0, 0.0]), opts)
+        us = cpu_per_call(lambda: mv.step(sp, 0.01, sp)) * 1e6  # noqa: B023
+        g = f"(goal <= {goal} us)" if goal else ""
+        print(f"  {label:36s} {us:8.1f} us  one vehicle x{1e4 / us:6.0f} real time {g}")
+    from quadrotor_step import _vehicle, circle_setpoint
+
+    q = _vehicle(0.005)
+    fsp = circle_setpoint(0.0)
+    us = cpu_per_call(lambda: q.step(fsp)) * 1e6
+    print(f"  {'flyable quadrotor step (5 ms)':36s} {us:8.1f} us  (goal <= 10 us)")
+
+
+def ch2_rows() -> None:
+    import ch2_closed_loop as C
+
+    print("\n== 3. Chapter 2 closed loop (Example 2.5.2, 20 s): fixed-step RK4 vs solve_ivp")
+    ref, _ = C.run_solve_ivp("DOP853", 1e-12, 1e-12)
+    t_ivp, (x_ivp, nfev) = C.timed(lambda: C.run_solve_ivp(), 1)
+    e_ivp = float(np.max(np.abs(x_ivp[: ref.size] - ref)))
+    print(
+        f"  solve_ivp RK45 rtol 1e-6: {t_ivp:6.2f} s  final-state error {e_ivp:.1e}  ({nfev} rhs)"
+    )
+    for h in (5e-3, 2e-3):
+        t_rk, x_rk = C.timed(lambda: C.run_refswarm(h), 1)  # noqa: B023
+        e_rk = float(np.max(np.abs(x_rk[: ref.size] - ref)))
+        print(
+            f"  refswarm RK4 h = {h * 1e3:.0f} ms:    {t_rk:6.2f} s  final-state error {e_rk:.1e}"
+            f"  -> {t_ivp / t_rk:5.2f}x the speed of solve_ivp (goal >= 10x at equal error)"
+        )
+
+
+def _footprints(log_dir: Path) -> list[dict]:
+    out = []
+    for log in sorted(log_dir.glob("vehicle-*.log")):
+        for line in log.read_text().splitlines():
+            if ": footprint " in line:
+                out.append(ast.literal_eval(line.split(": footprint ", 1)[1]))
+    return out
+
+
+def zenoh_row(label: str, path: Path, duration: float, env: dict | None = None) -> None:
+    logs = Path(tempfile.mkdtemp(prefix="refswarm-scale-"))
+    saved = dict(os.environ)
+    os.environ.update(env or {})
+    try:
+        t0 = time.perf_counter()
+        res, fig = run_processes(path, Overrides(duration_s=duration), LaunchOptions(log_dir=logs))
+        total = time.perf_counter() - t0
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+    fp = _footprints(logs)
+    lost = fig["vehicles_crashed"]
+
+    def mx(key):
+        return max(p[key] for p in fp) if fp else float("nan")
+
+    heavy = sorted({m for p in fp for m in p["heavy_modules"]})
+    print(
+        f"  {label:30s} x{duration / res.wall_s:6.2f} real time (clock loop {res.wall_s:6.1f} s,"
+        f" all ready {fig['join_s']:5.1f} s, total {total:5.1f} s) lost {len(lost)}; per process:"
+        f" ready <= {mx('ready_s'):4.1f} s wall / {mx('ready_cpu_s'):4.2f} s CPU, RSS at ready"
+        f" <= {mx('ready_rss_mb'):5.1f} MB, peak <= {mx('peak_rss_mb'):5.1f} MB, kernels"
+        f" {fig['kernels']}, heavy {heavy}"
+    )
+
+
+def inproc_row(label: str, path: Path) -> None:
+    from refswarm.missions.build import build
+    from refswarm.missions.loader import load
+    from refswarm.missions.runner import run
+
+    m, lines, _ = load(path)
+    res = run(build(m, lines, str(path), Overrides()))
+    print(f"  {label:30s} x{m.duration_s / res.wall_s:6.2f} real time ({res.wall_s:.1f} s)")
+
+
+def mission_rows(quick: bool) -> None:
+    from zenoh_team import generated_team
+
+    print("\n== 4. missions, lockstep")
+    tmp = Path(tempfile.mkdtemp(prefix="refswarm-scale-"))
+    td = LIBRARY / "target-detection.yaml"
+    inproc_row("target-detection in-process", td)
+    zenoh_row("target-detection over Zenoh", td, 60.0)
+    empty = tmp / "no-aot"
+    empty.mkdir()
+    zenoh_row("(same, JIT in every vehicle)", td, 20.0, {"REFSWARM_KERNELS": str(empty)})
+    for n in (16, 32) + (() if quick else (64,)):
+        p = tmp / f"ideal-{n}.yaml"
+        p.write_text(yaml.safe_dump(ideal_team(n, 10.0)))
+        zenoh_row(f"{n} ideal over Zenoh", p, 10.0)
+    p = tmp / "pm-32.yaml"
+    p.write_text(yaml.safe_dump(generated_team(32, "pointmass", 10.0, None)))
+    zenoh_row("32 pointmass over Zenoh", p, 10.0)
+
+
+def latency_rows() -> None:
+    from zenoh_team import generated_team
+
+    print("\n== 5. real-time decision latency (loopback, a decision every 0.25 s)")
+    tmp = Path(tempfile.mkdtemp(prefix="refswarm-scale-"))
+    for n in (4, 16):
+        p = tmp / f"lat-{n}.yaml"
+        p.write_text(yaml.safe_dump(generated_team(n, "ideal", 15.0, 0.25)))
+        res, fig = run_processes(p, Overrides(), LaunchOptions(realtime=True))
+        for kind, st in fig["delivery_latency_s"].items():
+            print(
+                f"  {n:2d} vehicles, {kind}: {st['count']:5d} deliveries  p50 "
+                f"{1e3 * st['p50']:6.2f} ms  p99 {1e3 * st['p99']:6.2f} ms"
+            )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--no-missions", action="store_true")
+    a = ap.parse_args()
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
+    replica_rows((4, 16, 64) if a.quick else (4, 16, 64, 256))
+    kind_rows()
+    ch2_rows()
+    if not a.no_missions:
+        mission_rows(a.quick)
+        latency_rows()
+    print(f"load average {os.getloadavg()[0]:.1f}")
+
+
+if __name__ == "__main__":
+    main()
