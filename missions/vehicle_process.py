@@ -88,9 +88,13 @@ def footprint(ready_s: float, ready_cpu_s: float, ready_rss_mb: float) -> dict:
     """Start-up time (process creation to ``ready``: wall and CPU seconds), resident memory
     (at ``ready``, now and peak) and any heavy
     module imported: the lean-vehicle figures (``docs/performance.md``)."""
-    import resource
-
-    peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    peak_kb = 0  # VmHWM: this image's peak (ru_maxrss would count the launcher's pre-exec fork)
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                peak_kb = int(line.split()[1])
+    except (OSError, ValueError, IndexError):
+        pass
     return {
         "ready_s": round(ready_s, 3),
         "ready_cpu_s": round(ready_cpu_s, 3),
