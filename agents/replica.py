@@ -58,23 +58,33 @@ class Replica:
         self._beta1 = np.empty((3, 1, 1))
         self._carry_M: MissionState | None = None
         self._carry_k = -1
+        self._groups_M: MissionState | None = None
+        self._groups: list = []
 
     # ----------------------------------------------------------------- integration
+    def _groups_of(self, M: MissionState) -> list:
+        """``(trajectory, index)`` per trajectory group of ``M``, the index as a slice or an
+        int where it can be (basic indexing: a fraction of the cost of an index array)."""
+        if self._groups_M is M:
+            return self._groups
+        out = []
+        for tr, idx in M._groups:
+            if idx.size == 1:
+                ix = int(idx[0])
+            elif np.all(np.diff(idx) == 1):
+                ix = slice(int(idx[0]), int(idx[-1]) + 1)
+            else:
+                ix = idx
+            out.append((tr, ix))
+        self._groups_M, self._groups = M, out
+        return out
+
     def _fill_desired(self, e: int, t: float, M: MissionState) -> None:
         """Desired triple of every vehicle at ``t`` into ``self._des[e]`` (one call per
-        trajectory group of ``M``; a group holding the whole team is a broadcast)."""
-        des = self._des[e]
-        n = self.plan.n
-        for tr, idx in M._groups:
-            p, v, a = tr(t)
-            if idx.size == n:
-                des[0] = p
-                des[1] = v
-                des[2] = a
-            else:
-                des[0, idx] = p
-                des[1, idx] = v
-                des[2, idx] = a
+        trajectory group of ``M``)."""
+        P, V, A = self._des[e]
+        for tr, ix in self._groups_of(M):
+            P[ix], V[ix], A[ix] = tr(t)
 
     def _stage_inputs(self, k: int, M: MissionState) -> tuple[np.ndarray, np.ndarray]:
         """Desired triples and ``beta`` at the three stage times ``t_k``, ``t_k + h/2``,

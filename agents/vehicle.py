@@ -39,7 +39,6 @@ from refswarm.comms.messages import (
     Report,
 )
 from refswarm.comms.reliable import ReliableChannel
-from scipy.linalg import expm
 
 
 @dataclass(frozen=True)
@@ -82,7 +81,7 @@ class SetpointBlend:
     def __post_init__(self) -> None:
         w, z = self.omega, self.zeta
         self._A = np.array([[0.0, 1.0], [-w * w, -2.0 * z * w]])
-        self._E = expm(self._A * self.dt)
+        self._E: np.ndarray | None = None  # exp(A dt), formed at the first correction
         self.c = np.zeros(self.dim)
         self.cv = np.zeros(self.dim)
 
@@ -97,6 +96,11 @@ class SetpointBlend:
         if not (np.any(self.c) or np.any(self.cv)):
             return
         E = self._E
+        if E is None:
+            # scipy.linalg (about 30 MB and 0.25 s per process) only in a vehicle that corrects
+            from scipy.linalg import expm
+
+            E = self._E = expm(self._A * self.dt)
         c, cv = self.c, self.cv
         self.c, self.cv = E[0, 0] * c + E[0, 1] * cv, E[1, 0] * c + E[1, 1] * cv
         if np.max(np.abs(self.c)) < 1e-12 and np.max(np.abs(self.cv)) < 1e-12:

@@ -141,14 +141,25 @@ def _footprints(log_dir: Path) -> list[dict]:
     return out
 
 
+def _cpu_all() -> float:
+    """CPU seconds of this process and of its reaped children (the vehicle processes)."""
+    import resource
+
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    ch = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + ch.ru_utime + ch.ru_stime
+
+
 def zenoh_row(label: str, path: Path, duration: float, env: dict | None = None) -> None:
     logs = Path(tempfile.mkdtemp(prefix="refswarm-scale-"))
     saved = dict(os.environ)
     os.environ.update(env or {})
     try:
+        c0 = _cpu_all()
         t0 = time.perf_counter()
         res, fig = run_processes(path, Overrides(duration_s=duration), LaunchOptions(log_dir=logs))
         total = time.perf_counter() - t0
+        cpu = _cpu_all() - c0
     finally:
         os.environ.clear()
         os.environ.update(saved)
@@ -166,6 +177,10 @@ def zenoh_row(label: str, path: Path, duration: float, env: dict | None = None) 
         f" <= {mx('ready_rss_mb'):5.1f} MB, peak <= {mx('peak_rss_mb'):5.1f} MB, kernels"
         f" {fig['kernels']}, heavy {heavy}"
     )
+    print(
+        f"  {'':30s} CPU of launcher + vehicles {cpu:6.1f} s: x{2.0 * duration / cpu:5.2f} real"
+        " time if the run had both cores to itself (start-up included)"
+    )
 
 
 def inproc_row(label: str, path: Path) -> None:
@@ -174,8 +189,14 @@ def inproc_row(label: str, path: Path) -> None:
     from refswarm.missions.runner import run
 
     m, lines, _ = load(path)
-    res = run(build(m, lines, str(path), Overrides()))
-    print(f"  {label:30s} x{m.duration_s / res.wall_s:6.2f} real time ({res.wall_s:.1f} s)")
+    scn = build(m, lines, str(path), Overrides())
+    c0 = time.process_time()
+    res = run(scn)
+    cpu = time.process_time() - c0
+    print(
+        f"  {label:30s} x{m.duration_s / res.wall_s:6.2f} real time ({res.wall_s:.1f} s wall);"
+        f" x{m.duration_s / cpu:6.2f} per CPU second ({cpu:.1f} s CPU, one core)"
+    )
 
 
 def mission_rows(quick: bool) -> None:
@@ -218,11 +239,13 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--no-missions", action="store_true")
+    ap.add_argument("--missions-only", action="store_true")
     a = ap.parse_args()
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
-    replica_rows((4, 16, 64) if a.quick else (4, 16, 64, 256))
-    kind_rows()
-    ch2_rows()
+    if not a.missions_only:
+        replica_rows((4, 16, 64) if a.quick else (4, 16, 64, 256))
+        kind_rows()
+        ch2_rows()
     if not a.no_missions:
         mission_rows(a.quick)
         latency_rows()

@@ -66,7 +66,7 @@ def test_64_ideal_vehicles_over_zenoh_none_lost_and_replicas_identical(tmp_path)
     assert all(v.have_summary and not v.lost for v in scn.vehicles)
     assert scn.failures == {} or all(not ids for ids in scn.failures.values())
     # the decision of 1.0 s (lead 0.5 s) applied by every vehicle, at one tick
-    ticks = {tuple(sorted({a.tick for a in v.applied})) for v in scn.vehicles}
+    ticks = {tuple(sorted({a.stamp for a in v.applied})) for v in scn.vehicles}
     assert len(ticks) == 1 and len(next(iter(ticks))) == 1
     # every replica holds the same bits (the compiled kernel is one code in every process)
     hist = [v.replica.history for v in scn.vehicles]

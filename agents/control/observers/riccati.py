@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import schur, solve_continuous_lyapunov
 
 
 class RiccatiError(ValueError):
@@ -49,6 +48,8 @@ def residual(A, S, Q, P) -> float:
 
 
 def _subspace_solution(H: np.ndarray, n: int, sort: str) -> np.ndarray:
+    from scipy.linalg import schur  # design time only: a vehicle process need not load scipy
+
     _, Z, k = schur(H, output="real", sort=sort)
     if k != n:
         raise RiccatiError(f"Hamiltonian has {k} eigenvalues in the '{sort}' half-plane, need {n}")
@@ -89,6 +90,8 @@ def lyapunov(A, Q) -> np.ndarray:
     """``P`` with ``A^T P + P A + Q = 0`` (the tracking loops, (8.33), (9.42))."""
     A = _mat(A)
     Q = _mat(Q, A.shape[0])
+    from scipy.linalg import solve_continuous_lyapunov
+
     return solve_continuous_lyapunov(A.T, -Q)
 
 
