@@ -69,8 +69,11 @@ def test_64_ideal_vehicles_over_zenoh_none_lost_and_replicas_identical(tmp_path)
     ticks = {tuple(sorted({a.stamp for a in v.applied})) for v in scn.vehicles}
     assert len(ticks) == 1 and len(next(iter(ticks))) == 1
     # every replica holds the same bits (the compiled kernel is one code in every process)
-    hist = [v.replica.history for v in scn.vehicles]
-    assert hist[0].size > 0
+    spans = {(v.replica.k0, v.replica.k) for v in scn.vehicles}
+    assert len(spans) == 1
+    k0, k1 = spans.pop()
+    assert k1 - k0 >= 100  # at least the last second of the run
+    hist = [np.stack([v.replica.state_at(k) for k in range(k0, k1 + 1)]) for v in scn.vehicles]
     assert all(np.array_equal(h, hist[0]) for h in hist[1:])
     sc, _ = score(res)
     assert sc["metrics"]["vehicles_lost"] == 0
