@@ -28,6 +28,7 @@ reference, or the OFFBOARD/HOLD/TAKEOFF/LAND target), for the recorder.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import signal
 import time
@@ -39,6 +40,9 @@ import numpy as np
 from refswarm.agents.quadrotor_flight import FlyableQuadrotor, Setpoint, flyable_configuration
 from refswarm.comms.mavlink.endpoint import EndpointConfig, Target, VehicleEndpoint, VehicleState
 from refswarm.dynamics.quadrotor import Quadrotor, QuadrotorParams, hover_state, perturbed
+
+#: parameters bound to the position loop's gains (refswarm.agents.control.position)
+GAIN_PARAMETERS = {"RS_POS_KP": "kp", "RS_POS_KV": "kv", "RS_POS_KPZ": "kpz", "RS_POS_KVZ": "kvz"}
 
 Reference = Callable[[float], Target]
 
@@ -76,11 +80,41 @@ def vehicle_state(veh: FlyableQuadrotor) -> VehicleState:
                         (x[9], x[10], x[11]))  # fmt: skip
 
 
+def apply_gains(vehicle: FlyableQuadrotor, params) -> None:
+    """Give the vehicle's position loop the gains and tilt limit of the parameter table
+    (``RS_POS_*``, ``MPC_TILTMAX_AIR``); the inner Chapter 3 controller is untouched."""
+    gains = vehicle.config.position
+    new = dataclasses.replace(
+        gains,
+        tilt_max=math.radians(params["MPC_TILTMAX_AIR"]),
+        **{field: params[name] for name, field in GAIN_PARAMETERS.items()},
+    )
+    if new != gains:
+        vehicle.config = dataclasses.replace(vehicle.config, position=new)
+
+
+def ground_contact(vehicle: FlyableQuadrotor) -> bool:
+    """The ground at ``z = 0`` (NED, down positive): a vehicle that reaches it stops there.
+
+    Returns True if the plant touched the ground (its height, velocity and rates are zeroed;
+    the attitude is kept).  The controller's own state is not changed.
+    """
+    x = vehicle.state
+    if x[2] <= 0.0:
+        return False
+    x[2] = 0.0
+    x[6:12] = 0.0  # body velocities (u, v, w) and rates (p, q, r)
+    return True
+
+
 class MavlinkQuadrotor:
     """Plant + flyable controller + MAVLink endpoint + reference, advanced one step at a time.
 
-    When the endpoint reports the vehicle disarmed (landed, motors off) the plant is not
-    advanced: it rests on the ground.  Simulated time still runs (``time_boot_ms``).
+    The ground is at ``z = 0`` (:func:`ground_contact`).  When the endpoint reports the vehicle
+    disarmed (landed, motors off) the plant is not advanced: it rests where it is.  Arming
+    again restarts the controller from the vehicle's state (motors spinning up at rest).
+    Simulated time still runs (``time_boot_ms``).  Parameter changes reach the position loop
+    (:func:`apply_gains`).
     """
 
     def __init__(
@@ -91,6 +125,18 @@ class MavlinkQuadrotor:
         self.reference = reference
         self.t = vehicle.t
         self.last_target: Target | None = None
+        self._was_armed = endpoint.armed
+        apply_gains(vehicle, endpoint.params)
+        endpoint.params.listeners.append(
+            lambda _name, _value: apply_gains(self.vehicle, endpoint.params)
+        )
+
+    def _restart(self) -> None:
+        """A fresh controller at the vehicle's position and yaw, level, at rest."""
+        veh = self.vehicle
+        x = veh.x
+        x0 = hover_state(veh.plant.params, (float(x[0]), float(x[1]), float(x[2])), float(x[5]))
+        self.vehicle = FlyableQuadrotor(veh.config, veh.plant, x0, t0=veh.t)
 
     def step(self, now: float) -> Target:
         """One control step at wall-clock ``now``: endpoint service, then ``dt`` of flight."""
@@ -99,9 +145,15 @@ class MavlinkQuadrotor:
         state = VehicleState(self.t, state.position, state.velocity, state.attitude, state.rates)
         target = self.endpoint.service(now, state, self.reference(self.t))
         self.last_target = target
-        if self.endpoint.armed:
+        armed = self.endpoint.armed
+        if armed and not self._was_armed:
+            self._restart()
+            veh = self.vehicle
+        self._was_armed = armed
+        if armed:
             veh.step(Setpoint(np.array(target.position), np.array(target.velocity),
                               np.array(target.acceleration), target.yaw))  # fmt: skip
+            ground_contact(veh)
         self.t += veh.dt
         return target
 
@@ -262,6 +314,11 @@ class TeamBridge:
         self._thread = None
         self._stop = False
         mover.retarget = self._retarget
+        if endpoint is not None:
+            apply_gains(mover.vehicle, endpoint.params)
+            endpoint.params.listeners.append(
+                lambda _name, _value: apply_gains(self.mover.vehicle, endpoint.params)
+            )
 
     def _team_target(self, fsp) -> Target:
         if fsp is None:
@@ -282,6 +339,7 @@ class TeamBridge:
         self.t += veh.dt
         if self.endpoint is None:
             return fsp
+        ground_contact(veh)
         st = vehicle_state(veh)
         st = VehicleState(t, st.position, st.velocity, st.attitude, st.rates)
         target = self.endpoint.service(self.clock(), st, team)

@@ -299,10 +299,19 @@ def _cmd_sitl(args: argparse.Namespace) -> int:
     i = args.id
     if not 1 <= i <= 250:
         raise BadInput(f"--id: system id must be in 1..250, got {i}")
+    from refswarm.missions.mavlink_run import sitl_options
+
     start = _floats(args.start, 3, "--start")
     if args.on_ground:
         start = (start[0], start[1], 0.0)
-    home = _floats(args.home, 3, "--home")
+    try:
+        options, plan_home = sitl_options(args)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    if args.home is None and plan_home is not None:
+        home = plan_home
+    else:
+        home = _floats(args.home or "47.397742,8.545594,488.0", 3, "--home")
     bind = _host_port(args.bind, "--bind") if args.bind else ("127.0.0.1", 14580 + i - 1)
     api = args.api_port if args.api_port is not None else 14540 + i - 1
     dests = [("127.0.0.1", api)] if api > 0 else []
@@ -320,8 +329,8 @@ def _cmd_sitl(args: argparse.Namespace) -> int:
         signing_key=_key(args),
         tlog=Path(args.tlog) if args.tlog else None,
         armed=not args.on_ground,
-        mode="hold" if args.on_ground else "mission",
         offboard_loss_timeout=args.offboard_loss_timeout,
+        **options,
     )
     ref = circle_reference(start, args.circle) if args.circle else constant_reference(start, 0.0)
     stop = StopFlag()
@@ -500,8 +509,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--send-to", action="append", metavar="HOST:PORT", help="another destination (repeatable)"
     )
     sitl.add_argument(
-        "--home", default="47.397742,8.545594,488.0", help="LAT,LON,ALT of the local origin"
+        "--home",
+        help="LAT,LON,ALT of the local origin (default: the --plan's planned home, else PX4 "
+        "SITL's 47.397742,8.545594,488.0)",
     )
+    sitl.add_argument("--plan", help="QGroundControl .plan (or QGC WPL) mission to load")
+    sitl.add_argument("--params", help="preset parameters from a QGroundControl .params file")
+    sitl.add_argument("--run-dir", help="save parameter changes to RUN_DIR/vehicle-ID.params")
     sitl.add_argument("--start", default="0,0,-10", help="start position N,E,D [m] (hovering)")
     sitl.add_argument(
         "--on-ground", action="store_true", help="start disarmed on the ground below --start"
@@ -510,7 +524,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--circle",
         type=float,
         default=0.0,
-        help="team reference: a circle of this radius [m], 60 s period",
+        help="team reference: a circle of this radius [m], 60 s period, flown in MISSION mode "
+        "(without it the vehicle starts in HOLD)",
     )
     sitl.add_argument("--duration", type=float, help="stop after this many simulated seconds")
     sitl.add_argument("--mavlink-key", help="MAVLink 2 signing key: 64 hex digits or a passphrase")

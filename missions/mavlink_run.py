@@ -61,6 +61,11 @@ def add_run_arguments(run) -> None:
     )  # fmt: skip
     g.add_argument("--mavlink-key", help="MAVLink 2 signing key: 64 hex digits or a passphrase")
     g.add_argument(
+        "--mavlink-params", metavar="FILE",
+        help="preset every vehicle's parameters from this QGroundControl .params file "
+        "(changes are saved to <run dir>/vehicle-<i>.params)",
+    )  # fmt: skip
+    g.add_argument(
         "--stream-setpoints", metavar="URL_TEMPLATE",
         help="stream each vehicle's team reference to an external autopilot, e.g. "
         "udpin:127.0.0.1:{port} ({id} = vehicle id, {port} = --stream-base-port + id - 1); "
@@ -81,6 +86,8 @@ def add_vehicle_arguments(veh) -> None:
     veh.add_argument("--mavlink-dest", action="append", default=[], metavar="HOST:PORT")
     veh.add_argument("--home", default=DEFAULT_HOME)
     veh.add_argument("--tlog", help="MAVLink traffic log of this vehicle")
+    veh.add_argument("--mavlink-params", help="preset parameters from this .params file")
+    veh.add_argument("--mavlink-params-path", help="save parameter changes to this file")
     veh.add_argument("--stream-url", help="stream the team reference to this autopilot")
     veh.add_argument("--stream-rate", type=float, default=50.0)
     veh.add_argument("--stream-autopilot", default="px4", choices=("px4", "ardupilot"))
@@ -131,6 +138,12 @@ def vehicle_arguments(args, mission, out_dir: Path) -> dict[int, list[str]]:
         raise ValueError(f"--stream-rate must be in [20, 500] Hz, got {args.stream_rate:g}")
     if args.mavlink_key:
         os.environ[MAVLINK_KEY_ENV] = signing_key(args.mavlink_key).hex()
+    params_file = getattr(args, "mavlink_params", None)
+    if params_file:
+        from refswarm.comms.mavlink.parameters import load_params_file
+
+        load_params_file(params_file)  # ParamFileError (a ValueError) names file, line, field
+        params_file = str(Path(params_file).resolve())
     out = {}
     run_dir = Path(out_dir).resolve()
     for i in kinds:
@@ -143,6 +156,9 @@ def vehicle_arguments(args, mission, out_dir: Path) -> dict[int, list[str]]:
             if args.mavlink_gcs_port:
                 a += ["--mavlink-dest", f"127.0.0.1:{args.mavlink_gcs_port}"]
             a += ["--tlog", str(run_dir / f"vehicle-{i}.tlog")]
+            a += ["--mavlink-params-path", str(run_dir / f"vehicle-{i}.params")]
+            if params_file:
+                a += ["--mavlink-params", params_file]
         if args.stream_setpoints:
             url = expand_url(args.stream_setpoints, i, args.stream_base_port)
             a += ["--stream-url", url, "--stream-rate", repr(args.stream_rate)]
@@ -173,6 +189,9 @@ def attach(vehicle, args):
     endpoint = streamer = None
     i = vehicle.id
     if args.mavlink:
+        from refswarm.comms.mavlink.parameters import load_params_file
+
+        preset = load_params_file(args.mavlink_params) if args.mavlink_params else {}
         dests = []
         for d in args.mavlink_dest:
             host, _, port = d.rpartition(":")
@@ -184,6 +203,8 @@ def attach(vehicle, args):
             home=_floats(args.home, 3, "--home"),
             signing_key=key,
             tlog=Path(args.tlog) if args.tlog else None,
+            params=preset,
+            params_path=Path(args.mavlink_params_path) if args.mavlink_params_path else None,
         )
         endpoint = VehicleEndpoint(config)
     bridge = TeamBridge(vehicle.mover, endpoint)
@@ -203,5 +224,24 @@ def attach(vehicle, args):
     return bridge
 
 
+def sitl_options(args) -> tuple[dict, tuple[float, float, float] | None]:
+    """EndpointConfig keywords of ``refswarm sitl --plan/--params/--run-dir/--circle`` and the
+    plan's home (None without one).  Raises ValueError naming file, line and field."""
+    from refswarm.comms.mavlink.missions import load_plan
+    from refswarm.comms.mavlink.parameters import load_params_file
+
+    flying_reference = bool(args.circle) and not args.on_ground
+    out: dict = {"team_reference": bool(args.circle),
+                 "mode": "mission" if flying_reference else "hold"}  # fmt: skip
+    home = None
+    if args.plan:
+        out["mission"], home = load_plan(args.plan)
+    if args.params:
+        out["params"] = load_params_file(args.params)
+    if args.run_dir:
+        out["params_path"] = Path(args.run_dir) / f"vehicle-{args.id}.params"
+    return out, home
+
+
 __all__ = ["MAVLINK_KEY_ENV", "add_run_arguments", "add_vehicle_arguments", "attach",
-           "vehicle_arguments"]  # fmt: skip
+           "sitl_options", "vehicle_arguments"]  # fmt: skip

@@ -1,4 +1,8 @@
-"""The MAVLink bridge: a PX4-SITL-style vehicle endpoint and its wire plumbing (issue 6)."""
+"""The MAVLink bridge: a PX4-SITL-style vehicle endpoint, its microservices and wire plumbing.
+
+``endpoint`` wires the socket-free microservices ``parameters``, ``missions``, ``commands``,
+``navigator`` (flight modes), ``offboard`` (setpoints) and ``telemetry`` (streams).
+"""
 
 from refswarm.comms.mavlink.endpoint import (
     MODES,

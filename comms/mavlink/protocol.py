@@ -43,6 +43,7 @@ PX4_AUTO_LOITER = 3  # "Hold"
 PX4_AUTO_MISSION = 4
 PX4_AUTO_RTL = 5
 PX4_AUTO_LAND = 6
+PX4_POSCTL_ORBIT = 1  # sub mode of POSCTL
 
 #: ArduCopter custom modes (the streamer's GUIDED option)
 ARDUCOPTER_GUIDED = 4

@@ -37,6 +37,7 @@ class Client:
     def __init__(self, endpoint: VehicleEndpoint, sysid: int = 245) -> None:
         self.mav, self.sink = new_mav(sysid, 190)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)  # seconds of telemetry
         self.sock.bind(("127.0.0.1", 0))
         self.sock.settimeout(0.2)
         self.dest = endpoint.address
@@ -205,7 +206,8 @@ def test_nan_inf_and_out_of_envelope_setpoints_are_rejected_counted_and_reported
     _step(ep, 0.01)
     assert ep.stats["rejected"] == 5 and ep.stats["setpoints"] == 1
     texts = [m.text for m in cl.received() if m.get_type() == "STATUSTEXT"]
-    assert sum("rejected" in t for t in texts) == 5
+    # one text per distinct reason: the two NaN/inf setpoints share theirs
+    assert sum("rejected" in t for t in texts) == 4
     assert any("NaN" in t for t in texts) and any("envelope" in t for t in texts)
 
 
@@ -223,8 +225,8 @@ def test_attitude_target_is_flown_as_its_acceleration(link):
     np.testing.assert_allclose(
         tg.acceleration, (g * math.sin(-pitch), 0.0, g - g * math.cos(pitch)), atol=1e-6
     )
-    # body rates alone are not supported: rejected
-    cl.send(cl.mav.set_attitude_target_encode(0, 1, 1, 128, [1, 0, 0, 0], 0.1, 0, 0, 0.5))
+    # a mask ignoring the attitude AND every rate commands nothing: rejected
+    cl.send(cl.mav.set_attitude_target_encode(0, 1, 1, 128 | 7, [1, 0, 0, 0], 0.1, 0, 0, 0.5))
     _step(ep, 0.01)
     assert ep.stats["rejected"] == 1
 
@@ -266,17 +268,18 @@ def test_takeoff_then_land_disarms_on_the_ground(link):
     cl.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, 488.0 + 3.0)
     tg = _step(ep, 0.0, ground)
     assert ep.mode == "takeoff"
-    for k in range(1, 101):
+    for k in range(1, 201):
         tg = _step(ep, 0.01 * k, ground)
-    assert tg.position[2] == pytest.approx(-1.5)  # climbing at 1.5 m/s
+    # the climb never exceeds MPC_TKO_SPEED (1.5 m/s); after 2 s it climbs at exactly that
+    assert tg.velocity[2] == pytest.approx(-1.5)
     up = VehicleState(3.0, (0.0, 0.0, -3.0), (0.0, 0.0, 0.0))
-    for k in range(101, 301):
+    for k in range(201, 401):
         tg = _step(ep, 0.01 * k, up)
-    assert ep.mode == "hold" and tg.position[2] == pytest.approx(-3.0)
+    assert ep.mode == "hold" and tg.position[2] == -3.0  # exactly the takeoff altitude
     cl.command(mavlink.MAV_CMD_NAV_LAND)
-    _step(ep, 3.01, up)
+    _step(ep, 4.01, up)
     assert ep.mode == "land"
-    for k in range(302, 800):
+    for k in range(402, 900):
         _step(ep, 0.01 * k, ground)
     assert not ep.armed
     acks = _acks(cl.received())
@@ -286,10 +289,13 @@ def test_takeoff_then_land_disarms_on_the_ground(link):
 def test_only_whitelisted_messages_act_and_other_systems_are_ignored(link):
     ep, cl = link
     _step(ep, 0.0)
-    cl.send(cl.mav.param_set_encode(1, 1, b"COM_OF_LOSS_T", 100.0, 9))
+    cl.send(cl.mav.manual_control_encode(1, 0, 0, 500, 0, 0))  # not whitelisted
     cl.setpoint(MASK_POSITION, p=(1, 1, -5), sid=7)  # for system 7
     cl.send(cl.mav.command_long_encode(7, 1, 400, 0, 0, 0, 0, 0, 0, 0, 0))
+    cl.send(cl.mav.command_long_encode(1, 99, 400, 0, 0, 0, 0, 0, 0, 0, 0))  # component 99
+    cl.send(cl.mav.param_set_encode(1, 99, b"COM_OF_LOSS_T", 5.0, 9))
     _step(ep, 0.01)
+    assert ep.armed and ep.params["COM_OF_LOSS_T"] == 1.0
     assert ep.stats["ignored"] == 1 and ep.stats["setpoints"] == 0
     assert ep.stats["commands"] == 0 and cl.received() == []
 

@@ -96,7 +96,7 @@ def test_mavsdk_reads_telemetry_arms_flies_offboard_and_holds_on_stream_loss(
     # telemetry matches the simulation: MAVSDK's NED position vs the simulated state at that time
     row = min(rows, key=lambda r: abs(r["wall"] - out["pv_wall"]))
     assert math.dist(out["pv"], (row["x"], row["y"], row["z"])) < 0.05
-    assert out["mode0"] == FlightMode.MISSION and out["armed0"] is True
+    assert out["mode0"] == FlightMode.HOLD and out["armed0"] is True  # no mission: HOLD
     assert out["global"][0] == pytest.approx(HOME[0], abs=1e-6)
     assert out["global"][1] == pytest.approx(HOME[1], abs=1e-6)
     assert out["global"][2] == pytest.approx(10.0, abs=0.05)

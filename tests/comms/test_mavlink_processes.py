@@ -6,7 +6,6 @@ import json
 import math
 import os
 import random
-import shutil
 import socket
 import subprocess
 import sys
@@ -22,7 +21,7 @@ from refswarm.comms.mavlink.protocol import (
     pack,
     signing_key,
 )
-from udp_helpers import ROOT, free_udp_block, free_udp_port
+from udp_helpers import ROOT, free_udp_block, free_udp_port, script
 
 
 class Client:
@@ -149,7 +148,7 @@ def test_fuzzing_and_nan_setpoints_leave_the_vehicle_running(sitl_factory, tmp_p
     assert s["rejected"] == n_nan
     assert s["setpoints"] >= 10 + n_fuzz // 5 * 0.7
     # the .tlog is readable by pymavlink's mavlogdump.py
-    dump = shutil.which("mavlogdump.py", path=os.path.dirname(sys.executable))
+    dump = script("mavlogdump.py")
     assert dump is not None
     out = subprocess.run(
         [sys.executable, dump, "--types", "COMMAND_ACK,AUTOPILOT_VERSION", str(tlog)],
@@ -171,12 +170,12 @@ def test_signing_refuses_unsigned_commands_and_accepts_signed(sitl_factory):
              "--mavlink-key", key_text, "--duration", "30"]
         )  # fmt: skip
         plain.collect(0.5)
-        hold = (1, 1, 176, 0, 1, 4, 3, 0, 0, 0, 0)
+        hold = (1, 1, 176, 0, 1, 3, 0, 0, 0, 0, 0)  # POSCTL
         plain.send(plain.mav.command_long_encode(*hold))
         msgs = plain.collect(1.0)
         assert _ack(msgs, 176) == [], "an unsigned command was acknowledged"
         hb = [m for m in msgs if m.get_type() == "HEARTBEAT"]
-        assert hb and all(m.custom_mode == (4 << 16 | 4 << 24) for m in hb)  # still MISSION
+        assert hb and all(m.custom_mode == (4 << 16 | 3 << 24) for m in hb)  # still HOLD
         # everything the vehicle sends carries a signature (this client cannot check it)
         assert all(m.get_header().incompat_flags & mavlink.MAVLINK_IFLAG_SIGNED for m in msgs)
         vehicle = plain.vehicle
@@ -197,16 +196,16 @@ def test_signing_refuses_unsigned_commands_and_accepts_signed(sitl_factory):
         assert _ack(msgs, 176) == [0]
         assert all(m.get_signed() for m in msgs)  # verified with the key
         hb = signed.collect(1.5, until=lambda m: m.get_type() == "HEARTBEAT")
-        assert [m.custom_mode for m in hb if m.get_type() == "HEARTBEAT"][-1] == 4 << 16 | 3 << 24
+        assert [m.custom_mode for m in hb if m.get_type() == "HEARTBEAT"][-1] == 3 << 16
     finally:
         signed.close()
     assert sitl.stop() == 0
     s = _summary(sitl)
-    assert s["unsigned_refused"] >= 2 and s["commands"] == 1 and s["mode"] == "hold"
+    assert s["unsigned_refused"] >= 2 and s["commands"] == 1 and s["mode"] == "posctl"
 
 
 def test_mavproxy_routes_four_vehicles_and_commands_one(sitl_factory, tmp_path):
-    mavproxy = shutil.which("mavproxy.py", path=os.path.dirname(sys.executable))
+    mavproxy = script("mavproxy.py")
     if mavproxy is None:
         pytest.skip("MAVProxy not installed (it is in the test extra)")
     gcs, out = free_udp_port(), free_udp_port()
@@ -235,23 +234,23 @@ def test_mavproxy_routes_four_vehicles_and_commands_one(sitl_factory, tmp_path):
         # each system's telemetry is its own vehicle's (start east = 2 i)
         for i, m in seen.items():
             assert m.y == pytest.approx(2 * i, abs=0.05) and m.z == pytest.approx(-10, abs=0.05)
-        # command vehicle 3 through MAVProxy: PX4 Hold (AUTO.LOITER) by DO_SET_MODE.
+        # command vehicle 3 through MAVProxy: PX4 Position mode by DO_SET_MODE (all hold first).
         # (MAVProxy 1.8's own "mode LOITER" fails for PX4: it passes pymavlink's mode tuple
         # where a float is expected; "long DO_SET_MODE" sends the same COMMAND_LONG.)
-        proc.stdin.write("vehicle 3\nlong DO_SET_MODE 1 4 3\n")
+        proc.stdin.write("vehicle 3\nlong DO_SET_MODE 1 3 0\n")
         proc.stdin.flush()
         modes: dict[int, int] = {}
         end = time.monotonic() + 8.0
-        while time.monotonic() < end and modes.get(3) != (4 << 16 | 3 << 24):
+        while time.monotonic() < end and modes.get(3) != (3 << 16):
             for m in listener.collect(0.2):
                 if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1:
                     modes[m.get_srcSystem()] = m.custom_mode
-        assert modes.get(3) == 4 << 16 | 3 << 24  # vehicle 3 holds
+        assert modes.get(3) == 3 << 16  # vehicle 3 in POSCTL
         for m in listener.collect(1.5):  # a heartbeat period more of every vehicle
             if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1:
                 modes[m.get_srcSystem()] = m.custom_mode
         others = {i: modes.get(i) for i in (1, 2, 4)}
-        assert all(v == 4 << 16 | 4 << 24 for v in others.values()), others  # the others fly on
+        assert all(v == 4 << 16 | 3 << 24 for v in others.values()), others  # the others hold
     finally:
         listener.close()
         if proc is not None:

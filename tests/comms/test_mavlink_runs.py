@@ -16,7 +16,6 @@ import csv
 import json
 import math
 import os
-import shutil
 import signal
 import socket
 import subprocess
@@ -26,7 +25,7 @@ from pathlib import Path
 
 import pytest
 from refswarm.comms.mavlink.protocol import DatagramParser, new_mav
-from udp_helpers import ROOT, first_item, free_udp_block, free_udp_port  # noqa: E402
+from udp_helpers import ROOT, first_item, free_udp_block, free_udp_port, script  # noqa: E402
 
 MISSION = "quadrotor-formation"
 
@@ -213,7 +212,7 @@ async def _mavsdk_session(port: int):
 
 def test_mavsdk_commands_vehicle_1_and_mavproxy_routes_all_four(runs, tmp_path):
     pytest.importorskip("mavsdk")
-    mavproxy = shutil.which("mavproxy.py", path=os.path.dirname(sys.executable))
+    mavproxy = script("mavproxy.py")
     if mavproxy is None:
         pytest.skip("MAVProxy not installed (it is in the test extra)")
     api, gcs, routed = free_udp_block(4), free_udp_port(), free_udp_port()

@@ -45,3 +45,17 @@ async def first_item(gen, timeout: float = 5.0):
             return item
 
     return await asyncio.wait_for(take(), timeout)
+
+
+def script(name: str) -> str | None:
+    """A console script (``mavproxy.py``, ``mavlogdump.py``) beside this interpreter or in the
+    environment pymavlink is installed in (the base venv the worktree's venv reads)."""
+    import os
+    import shutil
+    import sys
+
+    import pymavlink
+
+    bins = [os.path.dirname(sys.executable)]
+    bins.append(os.path.join(os.path.dirname(pymavlink.__file__).split("/lib/")[0], "bin"))
+    return shutil.which(name, path=os.pathsep.join(bins))
