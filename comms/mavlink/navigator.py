@@ -346,8 +346,9 @@ class Navigator:
             return
         delay = self.p("COM_DISARM_LAND")
         if delay >= 0 and self.now - self._touchdown >= delay:
+            in_mission = self._phase == "item_land"
             self.disarm("Disarmed by landing")
-            if self._phase == "item_land":
+            if in_mission:
                 self._finish_item()
 
     def _descent(self, dt: float, goal: Vec3) -> Target:

@@ -142,8 +142,6 @@ class ParameterTable:
     def set(self, name: str, value: float) -> str | None:
         """Set ``name`` if acceptable; returns the refusal reason or None."""
         value = float(value)
-        if self.specs.get(name) is not None and self.specs[name].kind == REAL32:
-            value = float(struct.unpack("<f", struct.pack("<f", value))[0])  # what the wire holds
         why = self.check(name, value)
         if why is not None:
             return why
