@@ -438,9 +438,10 @@ class VehicleEndpoint:
                     self._send_to(encode(name, self), [addr])
 
     # ------------------------------------------------------------------ setpoints
-    def _offboard_limits(self) -> tuple[float, float, float]:
+    def _offboard_limits(self) -> tuple[float, float, float, float, float]:
         p = self.params
-        return p["MPC_XY_VEL_MAX"], p["MPC_Z_VEL_MAX_UP"], p["MPC_Z_VEL_MAX_DN"]
+        return (p["MPC_XY_VEL_MAX"], p["MPC_Z_VEL_MAX_UP"], p["MPC_Z_VEL_MAX_DN"],
+                p["MPC_ACC_HOR"], p["MPC_ACC_UP_MAX"])  # fmt: skip
 
     def _on_setpoint(self, result) -> None:
         if isinstance(result, str):
@@ -460,7 +461,7 @@ class VehicleEndpoint:
     def _offboard_target(self, dt: float) -> Target | None:
         if self.offboard.setpoint is None:
             return None
-        pos, vel, acc, yaw = self.offboard.target(dt)
+        pos, vel, acc, yaw = self.offboard.target(dt, self._state.position)
         return Target(pos, vel, acc, yaw, "offboard")
 
     # ------------------------------------------------------------------ sending

@@ -73,10 +73,12 @@ class Approach:
     def __init__(self, position: Vec3, velocity: Vec3 = (0.0, 0.0, 0.0)) -> None:
         self.p = list(position)
         self.v = list(velocity)
+        self.a = [0.0, 0.0, 0.0]  # the last step's acceleration (fed forward)
 
     def step(self, goal: Vec3, dt: float, v_xy: float, v_up: float, v_dn: float,
              a_xy: float, a_up: float, a_dn: float) -> tuple[Vec3, Vec3]:  # fmt: skip
         p, v = self.p, self.v
+        before = list(v)
         dx, dy = goal[0] - p[0], goal[1] - p[1]
         dist = math.hypot(dx, dy)
         speed = min(v_xy, math.sqrt(2.0 * a_xy * dist))
@@ -100,6 +102,12 @@ class Approach:
             p[2], v[2] = goal[2], 0.0
         else:
             p[2] += v[2] * dt
+        a = [(v[k] - before[k]) / dt if dt > 0 else 0.0 for k in range(3)]
+        ah = math.hypot(a[0], a[1])
+        if ah > a_xy:  # a snap onto the goal is not an acceleration to feed forward
+            a[0], a[1] = a[0] * a_xy / ah, a[1] * a_xy / ah
+        a[2] = max(-a_up, min(a_dn, a[2]))
+        self.a = a
         return (p[0], p[1], p[2]), (v[0], v[1], v[2])
 
     def at(self, goal: Vec3, tol: float = 1e-6) -> bool:
@@ -171,6 +179,9 @@ class Navigator:
             self.p("MPC_Z_VEL_MAX_DN") if v_dn is None else v_dn,
             self.p("MPC_ACC_HOR"), self.p("MPC_ACC_UP_MAX"), self.p("MPC_ACC_DOWN_MAX"),
         )  # fmt: skip
+
+    def _acc(self) -> Vec3:
+        return tuple(self._carrot.a) if self._carrot is not None else (0.0, 0.0, 0.0)
 
     @property
     def on_ground(self) -> bool:
@@ -369,7 +380,7 @@ class Navigator:
         if p[2] >= goal[2] - 1e-9:
             v = (v[0], v[1], slow)  # keep pushing down until touchdown
             self._carrot.v[2] = slow
-        return Target(p, v, yaw=self._yaw, source=self.mode)
+        return Target(p, v, self._acc(), yaw=self._yaw, source=self.mode)
 
     def _resolve(self, dt: float, st: VehicleState, reference: Target) -> Target:
         mode = self.mode
@@ -392,14 +403,14 @@ class Navigator:
                 self._carrot = None
                 self.set_mode("hold")
                 self._text("Takeoff complete")
-            return Target(p, v, yaw=self._yaw, source="takeoff")
+            return Target(p, v, self._acc(), yaw=self._yaw, source="takeoff")
         if mode == "land":
             if self._phase == "to_land":
                 goal = (self._goal[0], self._goal[1], st.position[2])
                 p, v = self._step_carrot((goal[0], goal[1], self._carrot.p[2]), dt)
                 if self._carrot.at((goal[0], goal[1], self._carrot.p[2]), 1e-3):
                     self._phase = "descend"
-                return Target(p, v, yaw=self._yaw, source="land")
+                return Target(p, v, self._acc(), yaw=self._yaw, source="land")
             return self._descent(dt, self._goal)
         if mode == "rtl":
             return self._rtl_step(dt, st)
@@ -412,7 +423,7 @@ class Navigator:
             if self._carrot.at((hx, hy, hz)):
                 self._phase = ""
                 self._carrot = None
-            return Target(p, v, yaw=hyaw, source=mode)
+            return Target(p, v, self._acc(), yaw=hyaw, source=mode)
         return Target((hx, hy, hz), yaw=hyaw, source=mode)
 
     def _rtl_step(self, dt: float, st: VehicleState) -> Target:
@@ -423,7 +434,7 @@ class Navigator:
                 self._goal = (0.0, 0.0, self._goal[2])
                 self._phase = "rtl_return"
                 self._text("RTL: returning home")
-            return Target(p, v, yaw=self._yaw, source="rtl")
+            return Target(p, v, self._acc(), yaw=self._yaw, source="rtl")
         if ph == "rtl_return":
             p, v = self._step_carrot(self._goal, dt)
             if self._carrot.at(self._goal):
@@ -431,7 +442,7 @@ class Navigator:
                 self._phase = "rtl_land"
                 self._ground_since = None
                 self._text("RTL: landing at home")
-            return Target(p, v, yaw=self._yaw, source="rtl")
+            return Target(p, v, self._acc(), yaw=self._yaw, source="rtl")
         return self._descent(dt, self._goal)
 
     def _orbit_step(self, dt: float, st: VehicleState) -> Target:
@@ -516,7 +527,7 @@ class Navigator:
             p, v = self._step_carrot(climb, dt, v_up=self.p("MPC_TKO_SPEED"))
             if self._carrot.at(climb) and abs(st.position[2] - climb[2]) < 0.3:
                 self._item_phase = "go"
-            return Target(p, v, yaw=self._yaw, source="mission")
+            return Target(p, v, self._acc(), yaw=self._yaw, source="mission")
         if cmd == M.MAV_CMD_NAV_LAND:
             if self._item_phase == "go":
                 p, v = self._step_carrot(self._goal, dt)
@@ -525,7 +536,7 @@ class Navigator:
                     self._phase = "item_land"
                     self._ground_since = None
                     self._goal = (self._goal[0], self._goal[1], SINK_BELOW_GROUND)
-                return Target(p, v, yaw=self._yaw, source="mission")
+                return Target(p, v, self._acc(), yaw=self._yaw, source="mission")
             tg = self._descent(dt, self._goal)
             return Target(tg.position, tg.velocity, tg.acceleration, tg.yaw, "mission")
         v_up = self.p("MPC_TKO_SPEED") if cmd == M.MAV_CMD_NAV_TAKEOFF else None
@@ -546,4 +557,4 @@ class Navigator:
                 wait = math.inf
             if self.now - self._item_t0 >= wait:
                 self._finish_item()
-        return Target(p, v, yaw=self._yaw, source="mission")
+        return Target(p, v, self._acc(), yaw=self._yaw, source="mission")

@@ -17,7 +17,8 @@ in a used field, values outside the :class:`Envelope`, unsupported frames or mas
 :class:`OffboardTracker` holds the last setpoint and integrates the "carrot" (the position
 target moves with a commanded velocity, the velocity with a commanded acceleration), capping
 horizontal velocity at ``MPC_XY_VEL_MAX`` and vertical at ``MPC_Z_VEL_MAX_UP/DN`` before the
-controller sees it.
+controller sees it; a velocity-only setpoint is reached at ``MPC_ACC_HOR`` (``MPC_ACC_UP_MAX``
+vertically), so that the position loop following the carrot does not overshoot the speed.
 """
 
 from __future__ import annotations
@@ -275,14 +276,38 @@ class OffboardTracker:
         self.setpoint = sp
 
     def _cap(self, v: list[float]) -> list[float]:
-        v_xy, v_up, v_dn = self.limits()
+        v_xy, v_up, v_dn = self.limits()[:3]
         h = math.hypot(v[0], v[1])
         if h > v_xy:
             v = [v[0] * v_xy / h, v[1] * v_xy / h, v[2]]
         return [v[0], v[1], max(-v_up, min(v_dn, v[2]))]
 
-    def target(self, dt: float):
-        """``(position, velocity, acceleration, yaw)`` to fly for the next ``dt``."""
+    def _ramp(self, want: list[float], free: list[bool], dt: float) -> list[float]:
+        """Move the carrot's velocity toward ``want`` on the ``free`` axes (velocity-only
+        setpoints) at no more than ``MPC_ACC_HOR`` horizontally, ``MPC_ACC_UP_MAX`` up/down."""
+        a_xy, a_z = self.limits()[3:]
+        cv = self.v
+        before = list(cv)
+        ex = want[0] - cv[0] if free[0] else 0.0
+        ey = want[1] - cv[1] if free[1] else 0.0
+        e = math.hypot(ex, ey)
+        k = min(1.0, a_xy * dt / e) if e > 0 else 0.0
+        cv[0] += ex * k
+        cv[1] += ey * k
+        if free[2]:
+            dz = want[2] - cv[2]
+            cv[2] += max(-a_z * dt, min(a_z * dt, dz))
+        # the ramp's acceleration, fed forward to the position loop
+        return [(cv[k] - before[k]) / dt if dt > 0 else 0.0 for k in range(3)]
+
+    def target(self, dt: float, position: Vec3 | None = None):
+        """``(position, velocity, acceleration, yaw)`` to fly for the next ``dt``.
+
+        On a horizontal axis with a velocity-only setpoint the position target is the
+        vehicle's own ``position`` (when given): velocity is controlled, position is not, as in
+        PX4 (holding a drifting carrot would make the vehicle overshoot the speed to catch up).
+        Vertically the carrot integrates (the inner loop tracks altitude itself, (3.15)).
+        """
         sp = self.setpoint
         if sp.kind == "rates":
             r, p, y = self.att
@@ -309,20 +334,28 @@ class OffboardTracker:
             return tuple(self.p), tuple(self.v), tuple(acc), self.yaw
         cp, cv = self.p, self.v
         acc = [0.0, 0.0, 0.0]
+        free = [sp.use_v[k] and not sp.use_p[k] for k in range(3)]
+        want = self._cap([sp.vel[k] if free[k] else 0.0 for k in range(3)])
+        ramp = self._ramp(want, free, dt)
         for k in range(3):
-            a = sp.acc[k] if sp.use_a[k] else 0.0
+            a = sp.acc[k] if sp.use_a[k] else ramp[k]
             acc[k] = a
             if sp.use_p[k]:
                 cv[k] = sp.vel[k] if sp.use_v[k] else 0.0
-            elif sp.use_v[k]:
-                cv[k] = sp.vel[k]
+            elif free[k]:
+                pass
             elif sp.use_a[k]:
                 cv[k] += a * dt
             else:
                 cv[k] = 0.0
         cv[:] = self._cap(cv)
         for k in range(3):
-            cp[k] = sp.pos[k] if sp.use_p[k] else cp[k] + cv[k] * dt
+            if sp.use_p[k]:
+                cp[k] = sp.pos[k]
+            elif free[k] and k < 2 and position is not None:
+                cp[k] = position[k] + cv[k] * dt
+            else:
+                cp[k] += cv[k] * dt
         if sp.yaw is not None:
             self.yaw = sp.yaw
         elif sp.yaw_rate is not None:

@@ -164,8 +164,11 @@ def test_type_mask_velocity_and_acceleration_integrate_from_the_current_state(li
             cl.setpoint(MASK_VELOCITY, v=(1.0, 0.0, -0.5), yaw=0.0)
         tg = _step(ep, 0.01 * k)
     np.testing.assert_allclose(tg.velocity, (1.0, 0.0, -0.5))
-    # the position target starts at the vehicle and moves with the commanded velocity
-    np.testing.assert_allclose(tg.position, (1.5, 2.0, -10.25), atol=1e-9)
+    # velocity reached at MPC_ACC_HOR = 3 m/s^2 (MPC_ACC_UP_MAX = 4 m/s^2 vertically);
+    # horizontally the position target is the vehicle's (velocity control, no position hold),
+    # vertically it moves with the commanded velocity from the vehicle's altitude
+    expect = (1.0 + 1.0 * 0.01, 2.0, -10.0 - 0.5 * (0.5 - 0.0625))
+    np.testing.assert_allclose(tg.position, expect, atol=0.01)
     # acceleration only (3135): velocity and position integrate the acceleration
     cl.setpoint(MASK_ACCELERATION, a=(0.0, 2.0, 0.0), yaw=0.0)
     _step(ep, 0.51)

@@ -182,7 +182,7 @@ def test_offboard_velocity_is_capped_by_mpc_xy_vel_max_and_z_limits():
     params = ParameterTable()
     params.preset({"MPC_XY_VEL_MAX": 2.0, "MPC_Z_VEL_MAX_UP": 1.0})
     tracker = OffboardTracker(lambda: (params["MPC_XY_VEL_MAX"], params["MPC_Z_VEL_MAX_UP"],
-                                       params["MPC_Z_VEL_MAX_DN"]))  # fmt: skip
+                                       params["MPC_Z_VEL_MAX_DN"], 3.0, 4.0))  # fmt: skip
     mav = new_mav(245, 190)[0]
     st = VehicleState(0.0, (0.0, 0.0, -5.0), (0.0, 0.0, 0.0), (0.0, 0.0, math.pi / 2))
     # BODY_NED: 5 m/s forward with the nose east, 3 m/s up
@@ -192,12 +192,15 @@ def test_offboard_velocity_is_capped_by_mpc_xy_vel_max_and_z_limits():
     sp = parse_local(msg, Envelope(), st.position, st.attitude[2])
     tracker.reset(st.position, st.velocity, st.attitude)
     tracker.accept(sp, True, st)
-    _p, v, _a, _y = tracker.target(0.01)
+    vs = [tracker.target(0.01)[1] for _ in range(200)]  # 2 s
+    # reached at MPC_ACC_HOR (3 m/s^2), never beyond the caps
+    assert vs[9][1] == pytest.approx(0.3) and max(v[1] for v in vs) == pytest.approx(2.0)
+    v = vs[-1]
     assert v[0] == pytest.approx(0.0, abs=1e-9) and v[1] == pytest.approx(2.0)  # east, capped
     assert v[2] == pytest.approx(-1.0)
-    params.set("MPC_XY_VEL_MAX", 3.0)  # a PARAM_SET acts at the next step
-    _p, v, _a, _y = tracker.target(0.01)
-    assert v[1] == pytest.approx(3.0)
+    params.set("MPC_XY_VEL_MAX", 3.0)  # a PARAM_SET acts at the next steps
+    vs = [tracker.target(0.01)[1] for _ in range(100)]
+    assert vs[-1][1] == pytest.approx(3.0)
 
 
 def test_statustext_dedup_never_crowds_out_state_changes():
