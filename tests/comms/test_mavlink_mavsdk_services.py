@@ -28,6 +28,7 @@ from mavsdk.asyncio.plugins.offboard import OffboardAsync, VelocityBodyYawspeed 
 from mavsdk.asyncio.plugins.param import ParamAsync  # noqa: E402
 from mavsdk.asyncio.plugins.telemetry import FlightMode, LandedState, TelemetryAsync  # noqa: E402
 from refswarm.comms.mavlink.geodesy import to_global  # noqa: E402
+from refswarm.comms.mavlink.parameters import PARAMETERS  # noqa: E402
 from udp_helpers import first_item, free_udp_port  # noqa: E402
 
 HOME = (47.397742, 8.545594, 488.0)
@@ -64,6 +65,10 @@ async def _ground_session(port: int):
         out["health"] = await _until(tel.subscribe_health, lambda h: h.is_armable, 15)
         out["landed0"] = await first_item(tel.subscribe_landed_state(), 10)
         out["xy_vel_max"] = await param.get_param_float("MPC_XY_VEL_MAX")
+        every = await param.get_all_params()
+        out["all_params"] = {p.name for p in every.float_params} | {
+            p.name for p in every.int_params
+        }
         await action.set_takeoff_altitude(3.0)
         out["takeoff_alt"] = await action.get_takeoff_altitude()
         await param.set_param_float("NAV_ACC_RAD", 1.0)
@@ -127,6 +132,7 @@ def test_mavsdk_params_takeoff_mission_and_landing_from_the_ground(sitl_factory,
     assert out["landed0"] == LandedState.ON_GROUND
     assert out["landed_armed"] == LandedState.ON_GROUND  # armed, still on the ground
     assert out["xy_vel_max"] == 12.0 and out["takeoff_alt"] == 3.0
+    assert out["all_params"] == {s.name for s in PARAMETERS}  # get_all_params returns
     assert out["xy_vel_max_after"] == 12.0, out["bad_set"]  # out of range: refused
     assert out["in_air"] is True
     assert out["hover_alt"] == pytest.approx(3.0, abs=0.1)  # MIS_TAKEOFF_ALT
