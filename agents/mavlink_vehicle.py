@@ -24,6 +24,12 @@ Use from a vehicle process (issue 5)::
 ``reference(t)`` returns the team reference of this vehicle at simulated time ``t`` as a
 :class:`refswarm.comms.mavlink.Target`; ``sitl.last_target`` is what was actually tracked (the team
 reference, or the OFFBOARD/HOLD/TAKEOFF/LAND target), for the recorder.
+
+What belongs to the vehicle rather than to the MAVLink side lives here: the ground at
+``z = 0`` (:func:`ground_contact`: a vehicle that touches down stops there, so landing
+detection sees it resting), the restart of the controller when the vehicle is armed again, and
+the binding of the ``RS_POS_*`` / ``MPC_TILTMAX_AIR`` parameters to the position loop
+(:func:`apply_gains`).  The Chapter 3 controller's numerics are not touched.
 """
 
 from __future__ import annotations
