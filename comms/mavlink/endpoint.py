@@ -288,9 +288,7 @@ class VehicleEndpoint:
         self._receive()
         for msg, addr in self.missions.tick(now):
             self._send_to(msg, [addr])
-        if self.missions.changed:
-            self.missions.changed = False
-            self.nav.set_mission(self.missions.items, self.missions.current)
+        self._mission_to_navigator()
         if self.nav.mode == "offboard" and now - self._setpoint_time > self.params["COM_OF_LOSS_T"]:
             action = _OBL_ACTIONS.get(int(self.params["COM_OBL_RC_ACT"]), "hold")
             self._statustext("Offboard setpoints lost: failsafe " + action.upper(),
@@ -406,6 +404,7 @@ class VehicleEndpoint:
             for reply, to in self.missions.handle(msg, addr, self._now):
                 self._send_to(reply, [to])
             self.stats["mission_refused"] += self.missions.refused - refused0
+            self._mission_to_navigator()  # at once: a mode switch may follow in this poll
             return
         if kind == "SET_POSITION_TARGET_LOCAL_NED":
             st = self._state
@@ -436,6 +435,11 @@ class VehicleEndpoint:
                     self._send_to(reply, [addr])
                 else:
                     self._send_to(encode(name, self), [addr])
+
+    def _mission_to_navigator(self) -> None:
+        if self.missions.changed:
+            self.missions.changed = False
+            self.nav.set_mission(self.missions.items, self.missions.current)
 
     # ------------------------------------------------------------------ setpoints
     def _offboard_limits(self) -> tuple[float, float, float, float, float]:

@@ -200,3 +200,17 @@ def test_fuzzed_parameter_and_mission_traffic_leaves_the_vehicle_flying(link):
                                             473977420 + 100 * seq, 85455940, 5.0, 0))  # fmt: skip
     assert reqs[-1].get_type() == "MISSION_ACK" and reqs[-1].type == M.MAV_MISSION_ACCEPTED
     assert len(ep.missions.items) == 2
+
+
+def test_a_mode_switch_right_after_an_upload_sees_the_new_mission(link):
+    """MAVSDK uploads, then switches to Mission at once: both may arrive in one poll."""
+    ep, cl = link
+    ep.service(0.0, HOVER, TEAM)
+    cl.send(cl.mav.mission_count_encode(1, 1, 1, 0))
+    ep.poll(0.001)
+    cl.send(cl.mav.mission_item_int_encode(1, 1, 0, 6, 16, 0, 1, 0, 0, 0, math.nan,
+                                           473977420, 85455940, 10.0, 0))  # fmt: skip
+    cl.command(M.MAV_CMD_DO_SET_MODE, 1, 4, 4)
+    ep.poll(0.002)  # no service() in between
+    assert _acks(cl.received()) == [(M.MAV_CMD_DO_SET_MODE, M.MAV_RESULT_ACCEPTED)]
+    assert ep.mode == "mission"

@@ -266,7 +266,9 @@ def test_mavsdk_commands_vehicle_1_and_mavproxy_routes_all_four(runs, tmp_path):
     compared = 0
     for m in lpos:
         t = m.time_boot_ms / 1000.0
-        if not sim.covers(t):
+        # linear interpolation of 10 Hz samples is exact to 2 cm where the motion is smooth:
+        # not across the lift-off from the ground (a contact, ended by the first 2 s)
+        if not sim.covers(t) or t < 2.0:
             continue
         compared += 1
         # team frame (North, East, Up) -> NED; linear interpolation of the 10 Hz samples
