@@ -216,8 +216,8 @@ class VehicleEndpoint:
             self.missions.store(list(config.mission))
         # the socket
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        # room for a burst of datagrams between two control steps (capped by rmem_max)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        # room for a burst of datagrams while the vehicle is busy (capped by rmem_max)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
         try:
             self.sock.bind(config.bind)
         except OSError as exc:

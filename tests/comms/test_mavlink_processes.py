@@ -75,6 +75,20 @@ def _request_version(cl: Client):
     return cl.collect(1.5, until=lambda m: m.get_type() == "AUTOPILOT_VERSION")
 
 
+def _udp_socket(port: int) -> tuple[int, int]:
+    """(bytes waiting, datagrams dropped for lack of room) of the UDP socket bound to
+    ``port`` on this host, from /proc/net/udp (Linux); (0, 0) if not found."""
+    try:
+        lines = open("/proc/net/udp").read().splitlines()[1:]
+    except OSError:
+        return 0, 0
+    for line in lines:
+        cols = line.split()
+        if int(cols[1].split(":")[1], 16) == port:
+            return int(cols[4].split(":")[1], 16), int(cols[-1])
+    return 0, 0
+
+
 def _garbage(rng: random.Random, valid: bytes) -> bytes:
     kind = rng.randrange(5)
     if kind == 0:  # random bytes
@@ -113,6 +127,11 @@ def test_fuzzing_and_nan_setpoints_leave_the_vehicle_running(sitl_factory, tmp_p
             cl.sock.sendto(_garbage(rng, valid), cl.vehicle)
             if k % 50 == 49:
                 time.sleep(0.002)  # about 20 000/s: mostly within the kernel's receive buffer
+        # wait (generously) until the vehicle has read its backlog: what it could not hold is
+        # counted by the kernel as dropped
+        end = time.monotonic() + 60.0
+        while _udp_socket(cl.vehicle[1])[0] > 0 and time.monotonic() < end:
+            time.sleep(0.05)
         time.sleep(0.2)
         for _ in range(n_nan):
             nan = cl.mav.set_position_target_local_ned_encode(
@@ -135,18 +154,22 @@ def test_fuzzing_and_nan_setpoints_leave_the_vehicle_running(sitl_factory, tmp_p
             time.sleep(0.02)
         cl.send(cl.mav.command_long_encode(1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0))
         assert _ack(cl.collect(1.0, until=lambda m: m.get_type() == "COMMAND_ACK"), 176) == [0]
+        dropped = _udp_socket(cl.vehicle[1])[1]
     finally:
         cl.close()
     assert sitl.stop() == 0
     assert "Traceback" not in sitl.stderr and sitl.stderr.strip() == ""
     s = _summary(sitl)
-    # a loaded machine may drop some of the burst in the kernel (the endpoint drains its
-    # socket once per 5 ms control step): most must have been read and parsed
-    assert s["datagrams"] >= 0.9 * n_fuzz + n_nan + 12
-    assert s["bad"] >= 0.8 * n_fuzz
+    # every datagram was read or, on a machine too loaded to keep up with the burst, dropped
+    # by the kernel (the socket has a 4 MB buffer); the endpoint itself lost none
+    read = s["datagrams"]
+    assert read + dropped >= n_fuzz + n_nan + 12, (read, dropped)
+    assert read >= 0.5 * n_fuzz
+    share = (read - n_nan - 12) / n_fuzz  # of the fuzz burst
+    assert s["bad"] >= 0.8 * n_fuzz * share
     # the fifth kind ends with a full valid packet: each was parsed and accepted on its own
     assert s["rejected"] == n_nan
-    assert s["setpoints"] >= 10 + n_fuzz // 5 * 0.7
+    assert s["setpoints"] >= 10 + n_fuzz // 5 * 0.7 * share
     # the .tlog is readable by pymavlink's mavlogdump.py
     dump = script("mavlogdump.py")
     assert dump is not None
