@@ -33,7 +33,43 @@ from refswarm.dynamics.trajectories import (
     Waypoints,
 )
 from refswarm.missions.loader import MissionError, error_at
-from refswarm.missions.schema import LossSpec, Mission, TrajectorySpec
+from refswarm.missions.schema import (
+    MAX_DELAY_S,
+    MAX_DURATION_S,
+    LossSpec,
+    Mission,
+    TrajectorySpec,
+)
+
+#: Most reference-system ticks in one run (duration_s / dt_ref).
+MAX_TICKS = 10_000_000
+#: Vector-valued fields: each must have the mission's ``dim`` numbers.
+VECTOR_FIELDS = frozenset(
+    ("position", "velocity", "origin", "amplitude", "center", "point", "offset", "lane_offset")
+)
+VECTOR_LIST_FIELDS = frozenset(("points", "obstacles"))
+
+
+class OverrideError(MissionError):
+    """A command-line override that does not fit the mission (message starts with the flag)."""
+
+
+class VehicleFailure(RuntimeError):
+    """A vehicle's simulation failed at run time (a singular controller design, a diverging
+    plant): a property of the mission, reported in score.json with exit code 1."""
+
+    def __init__(self, vehicle: int, tick: int, t_s: float, reason: str) -> None:
+        super().__init__(f"vehicle {vehicle} failed at t = {t_s:g} s: {reason}")
+        self.vehicle, self.tick, self.t_s, self.reason = vehicle, tick, t_s, reason
+
+
+def kind_options(kind: str) -> dict:
+    """The options of a vehicle kind with their default values."""
+    from refswarm.agents.auv_kind import AUV_DEFAULTS
+    from refswarm.agents.vehicle_kinds import QUADROTOR_DEFAULTS
+
+    table = {"pointmass": POINTMASS_DEFAULTS, "quadrotor": QUADROTOR_DEFAULTS, "auv": AUV_DEFAULTS}
+    return dict(table.get(kind, {}))
 
 
 @dataclass(frozen=True)
@@ -202,6 +238,271 @@ def initial_positions(
     return np.array(pts)
 
 
+def _vectors(obj, loc: tuple):
+    """(loc, vector) of every vector-valued field under a model (for the ``dim`` check)."""
+    from pydantic import BaseModel
+
+    if isinstance(obj, BaseModel):
+        for name in type(obj).model_fields:
+            val = getattr(obj, name)
+            key = "from" if name == "from_" else name
+            if val is None:
+                continue
+            if name in VECTOR_FIELDS and isinstance(val, list):
+                yield loc + (key,), val
+            elif name in VECTOR_LIST_FIELDS and isinstance(val, list):
+                for j, vec in enumerate(val):
+                    yield loc + (key, j), vec
+            else:
+                yield from _vectors(val, loc + (key,))
+    elif isinstance(obj, list):
+        for j, item in enumerate(obj):
+            yield from _vectors(item, loc + (j,))
+    elif isinstance(obj, dict):
+        for k, item in obj.items():
+            yield from _vectors(item, loc + (k,))
+
+
+def worst_link(mission: Mission, ov: Overrides) -> tuple[float, float]:
+    """The largest (delay, jitter) of any link, with the command-line overrides."""
+    L = mission.link
+    delays = [L.delay_s] + [o.delay_s for o in L.links if o.delay_s is not None]
+    jitters = [L.jitter_s] + [o.jitter_s for o in L.links if o.jitter_s is not None]
+    delay = max(delays) if ov.delay_s is None else float(ov.delay_s)
+    jitter = max(jitters) if ov.jitter_s is None else float(ov.jitter_s)
+    return delay, jitter
+
+
+def validate(mission: Mission, lines: dict, source: str, ov: Overrides | None = None) -> None:
+    """Cross-field rules the schema cannot express, checked by ``check`` and ``run`` alike
+    before anything is built; raises :class:`MissionError` (or :class:`OverrideError`)."""
+    from refswarm.missions.scoring import check_criterion
+
+    ov = ov or Overrides()
+    m = mission
+    b = _Builder(m, lines, source)
+    for flag, val, lo, hi in (
+        ("--seed", ov.seed, 0, 2**63 - 1),
+        ("--delay", ov.delay_s, 0.0, MAX_DELAY_S),
+        ("--jitter", ov.jitter_s, 0.0, MAX_DELAY_S),
+        ("--loss", ov.loss, 0.0, 1.0),
+        ("--duration", ov.duration_s, 0.0, MAX_DURATION_S),
+    ):
+        if val is not None and not (math.isfinite(val) and lo <= val <= hi):
+            raise OverrideError(f"{flag} {val}: must be a number in [{lo:g}, {hi:g}]")
+    # time
+    dt = m.dt_ref
+    if ov.duration_s is not None:
+        if ov.duration_s < dt:
+            raise OverrideError(
+                f"--duration {ov.duration_s:g}: shorter than one reference step "
+                f"(dt_ref = {dt:g} s in {source})"
+            )
+    elif m.duration_s < dt:
+        raise b.err(("dt_ref",), f"dt_ref {dt:g} s is longer than duration_s ({m.duration_s:g} s)")
+    duration = m.duration_s if ov.duration_s is None else ov.duration_s
+    if duration / dt > MAX_TICKS:
+        where = "--duration" if ov.duration_s is not None else "duration_s"
+        raise b.err(
+            ("duration_s",) if where == "duration_s" else ("dt_ref",),
+            f"{where} {duration:g} s / dt_ref {dt:g} s is more than {MAX_TICKS} steps",
+        )
+    # vectors of the mission's dimension
+    for loc, vec in _vectors(m, ()):
+        if len(vec) != m.dim:
+            raise b.err(loc, f"{len(vec)} numbers in a {m.dim}-D mission (dim: {m.dim})")
+    # the team
+    ids = [v.id for v in m.team.vehicles]
+    seen: set[int] = set()
+    for j, v in enumerate(m.team.vehicles):
+        if v.id in seen:
+            raise b.err(("team", "vehicles", j, "id"), f"duplicate vehicle id {v.id}")
+        seen.add(v.id)
+    known = sorted(VEHICLE_KINDS)
+    if m.team.kind not in VEHICLE_KINDS:
+        raise b.err(("team", "kind"), f"unknown vehicle kind {m.team.kind!r}; known: {known}")
+    for j, v in enumerate(m.team.vehicles):
+        if v.kind is not None and v.kind not in VEHICLE_KINDS:
+            raise b.err(
+                ("team", "vehicles", j, "kind"), f"unknown vehicle kind {v.kind!r}; known: {known}"
+            )
+    masters = [j for j, v in enumerate(m.team.vehicles) if v.role == "master"]
+    if len(masters) > 1:
+        raise b.err(
+            ("team", "vehicles", masters[1], "role"),
+            f"a second master (vehicle {m.team.vehicles[masters[0]].id} is already master)",
+        )
+    dm = m.decision_making.master
+    if dm is not None and masters and m.team.vehicles[masters[0]].id != dm:
+        raise b.err(
+            ("decision_making", "master"),
+            f"master {dm} but vehicle {m.team.vehicles[masters[0]].id} has role master",
+        )
+    for j, t in enumerate(m.targets):
+        if t.investigators > len(ids):
+            raise b.err(
+                ("targets", j, "investigators"),
+                f"{t.investigators} investigators in a team of {len(ids)}",
+            )
+    # history long enough to replay the latest decision
+    delay, jitter = worst_link(m, ov)
+    need = delay + jitter + m.link.retry_s
+    if m.history_s <= need:
+        flags = " (with --delay/--jitter)" if ov.delay_s is not None or ov.jitter_s else ""
+        msg = (
+            f"history_s {m.history_s:g} s must exceed the worst link delay + jitter "
+            f"({delay + jitter:g} s){flags} plus the first re-broadcast (link.retry_s "
+            f"{m.link.retry_s:g} s), or late decisions cannot be replayed"
+        )
+        if flags:
+            raise OverrideError(msg)
+        raise b.err(("history_s",), msg)
+    # criteria: metric names and syntax
+    for name, text in m.criteria.items():
+        problem = check_criterion(name, text)
+        if problem:
+            raise b.err(("criteria", name), problem)
+    # explicit start positions: not inside an obstacle, not on top of each other
+    d_safe = m.safety_distance_m
+    placed = [(j, v) for j, v in enumerate(m.team.vehicles) if v.position is not None]
+    obst = [np.asarray(o, float) for o in m.obstacles]
+    for j, v in placed:
+        p = np.asarray(v.position, float)
+        for oi, o in enumerate(obst):
+            dist = float(np.linalg.norm(p - o))
+            if dist < d_safe:
+                raise b.err(
+                    ("team", "vehicles", j, "position"),
+                    f"vehicle {v.id} starts {dist:.3g} m from obstacle {oi} (obstacles[{oi}]), "
+                    f"closer than safety_distance_m {d_safe:g}",
+                )
+    for a in range(len(placed)):
+        for c in range(a):
+            (ja, va), (_, vc) = placed[a], placed[c]
+            dist = float(np.linalg.norm(np.subtract(va.position, vc.position)))
+            if dist < d_safe:
+                raise b.err(
+                    ("team", "vehicles", ja, "position"),
+                    f"vehicle {va.id} starts {dist:.3g} m from vehicle {vc.id}, closer than "
+                    f"safety_distance_m {d_safe:g}",
+                )
+
+
+def _check_start(b: _Builder, X0: np.ndarray, ids, obstacles: np.ndarray, random_ids) -> None:
+    """Random start positions: not inside an obstacle, not on top of another vehicle."""
+    d = b.dim
+    d_safe = b.m.safety_distance_m
+    for i, vid in enumerate(ids):
+        if vid not in random_ids:
+            continue
+        p = X0[i, :d]
+        for oi in range(obstacles.shape[0]):
+            dist = float(np.linalg.norm(p - obstacles[oi]))
+            if dist < d_safe:
+                raise b.err(
+                    ("team", "initial"),
+                    f"vehicle {vid}'s random start is {dist:.3g} m from obstacle {oi}, closer "
+                    f"than safety_distance_m {d_safe:g} (move the obstacle or the start)",
+                )
+        for jj, other in enumerate(ids):
+            if other != vid and (other not in random_ids or jj < i):
+                dist = float(np.linalg.norm(p - X0[jj, :d]))
+                if dist < d_safe:
+                    raise b.err(
+                        ("team", "initial"),
+                        f"vehicle {vid}'s random start is {dist:.3g} m from vehicle {other}, "
+                        f"closer than safety_distance_m {d_safe:g}",
+                    )
+
+
+def guard(vehicle: Vehicle, dt: float) -> Vehicle:
+    """Make ``vehicle.tick`` raise :class:`VehicleFailure` (which vehicle, when, why) when its
+    simulation fails or its state stops being finite (a diverging plant)."""
+    step = vehicle.tick
+    limit = 1e9  # m: far outside any mission (coordinates are at most 1e6 m)
+
+    def tick(k: int) -> None:
+        try:
+            step(k)
+            p = vehicle.mover.position()
+        except (ArithmeticError, ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
+            reason = str(exc).splitlines()[0] if str(exc) else ""
+            if len(reason) > 160:
+                reason = reason[:157] + "..."
+            raise VehicleFailure(vehicle.id, k, k * dt, f"{type(exc).__name__}: {reason}") from exc
+        total = float(np.sum(np.abs(p)))
+        if not total < limit:  # also NaN
+            raise VehicleFailure(
+                vehicle.id,
+                k,
+                (k + 1) * dt,
+                f"its state diverged (position {np.array2string(p, precision=3)})",
+            )
+
+    vehicle.tick = tick
+    return vehicle
+
+
+def spacing_m(alpha: float, beta: float) -> float:
+    """Zero-force distance of the pair force (10.7): ``(beta / |alpha|)^(1/6)``."""
+    return (beta / abs(alpha)) ** (1.0 / 6.0)
+
+
+def compute_estimate_s(n: int, dt_ref: float) -> float:
+    """Rough wall-clock seconds per simulated second of an ``n``-vehicle in-process run:
+    every vehicle integrates all ``n`` references, a*n + b*n^2 per 0.01 s step, fitted to
+    ideal-vehicle teams of 16 and 64 on a 2-core machine (benchmarks/bad_input.py)."""
+    return (0.062 * n + 9.6e-4 * n * n) * (0.01 / dt_ref)
+
+
+def _sweep_s(spec) -> float | None:
+    """Time to the end of a waypoint or lawnmower sweep, s (None for other trajectories)."""
+    if spec.type == "lawnmower":
+        return (spec.legs * spec.leg_length + (spec.legs - 1) * spec.lane_spacing) / spec.speed
+    if spec.type == "waypoints":
+        pts = np.asarray(spec.points, float)
+        return float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1))) / spec.speed
+    return None
+
+
+def advice(mission: Mission, ov: Overrides | None = None) -> tuple[list[str], list[str]]:
+    """What ``refswarm check`` tells about a valid mission: (facts, warnings)."""
+    ov = ov or Overrides()
+    m = mission
+    r = m.reference
+    facts = [f"reference spacing (beta/|alpha|)^(1/6) = {spacing_m(r.alpha, r.beta):.3g} m"]
+    for ti, task in enumerate(m.tasks):
+        for ai, act in enumerate(task.actions):
+            if act.beta is not None:
+                facts.append(
+                    f"tasks[{ti}].actions[{ai}] ({task.name}): beta {act.beta:g} gives "
+                    f"{spacing_m(r.alpha, act.beta):.3g} m"
+                )
+    warnings = []
+    duration = m.duration_s if ov.duration_s is None else ov.duration_s
+    n = len(m.team.vehicles)
+    est = compute_estimate_s(n, m.dt_ref)
+    if est > 1.0:
+        warnings.append(
+            f"a team of {n} vehicles needs about {est:.2g} s of computing per simulated "
+            f"second (estimate): it cannot run in real time (--realtime, --mavlink), and the "
+            f"run takes about {est * duration:.0f} s"
+        )
+    sweeps = [(f"trajectories.{k}", t) for k, t in m.trajectories.items()]
+    for ti, task in enumerate(m.tasks):
+        for ai, act in enumerate(task.actions):
+            if isinstance(act.trajectory, TrajectorySpec):
+                sweeps.append((f"tasks[{ti}].actions[{ai}].trajectory", act.trajectory))
+    for where, spec in sweeps:
+        t_end = _sweep_s(spec)
+        if t_end is not None and t_end > duration:
+            warnings.append(
+                f"{where}: the {spec.type} sweep takes {t_end:.4g} s, longer than the "
+                f"duration ({duration:g} s)"
+            )
+    return facts, warnings
+
+
 def build(
     mission: Mission,
     lines: dict,
@@ -221,6 +522,7 @@ def build(
     """
     ov = ov or Overrides()
     m = mission
+    validate(m, lines, source, ov)
     b = _Builder(m, lines, source)
     d = m.dim
     seed = m.seed if ov.seed is None else int(ov.seed)
@@ -385,6 +687,7 @@ def build(
         r_damping=r.r_damping,
     )
     obstacles = np.array([_vec(o, d) for o in m.obstacles]).reshape(-1, d)
+    _check_start(b, X0, ids, obstacles, set(random_ids))
     plan = TeamPlan(ids, dt, params, r.beta, obstacles, X0, initial_traj, tasks)
 
     # ---- decisions
@@ -502,8 +805,8 @@ def build(
             options.setdefault("true_inertia_factor", 1.0 + u[1])
         try:
             mover = make_mover(kind, d, X0[i, :d], X0[i, d:], options)
-        except ValueError as exc:
-            raise b.err(loc + ("options",), str(exc)) from None
+        except (ValueError, TypeError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            raise b.err(loc + ("options",), str(exc).splitlines()[0]) from None
         replica = Replica(plan, H)
         replica.investigate_task = investigate_task
         ep = transport.open_endpoint(v.id)
@@ -525,16 +828,19 @@ def build(
             tuple(rules),
         )
         team_vehicles.append(
-            Vehicle(
-                v.id,
-                replica,
-                channel,
-                decider,
-                mover,
-                targets,
-                blend_omega=m.blend_omega,
-                checksum_period=int(round(m.checksum_period_s / dt)),
-                ignore_stamps=m.ablation_ignore_stamps,
+            guard(
+                Vehicle(
+                    v.id,
+                    replica,
+                    channel,
+                    decider,
+                    mover,
+                    targets,
+                    blend_omega=m.blend_omega,
+                    checksum_period=int(round(m.checksum_period_s / dt)),
+                    ignore_stamps=m.ablation_ignore_stamps,
+                ),
+                dt,
             )
         )
     observer = m.observer or master
@@ -560,4 +866,19 @@ def build(
     )
 
 
-__all__ = ["Overrides", "Scenario", "build", "initial_positions"]
+__all__ = [
+    "MAX_TICKS",
+    "advice",
+    "compute_estimate_s",
+    "spacing_m",
+    "OverrideError",
+    "Overrides",
+    "Scenario",
+    "VehicleFailure",
+    "build",
+    "guard",
+    "initial_positions",
+    "kind_options",
+    "validate",
+    "worst_link",
+]

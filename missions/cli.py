@@ -10,9 +10,75 @@ import argparse
 import math
 import os
 import sys
+import traceback
+import warnings
 from pathlib import Path
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with one-line errors: ``refswarm run: WHAT; see `refswarm run --help```."""
+
+    def error(self, message: str):  # noqa: D102 - argparse's hook
+        print(f"{self.prog}: {message}; see `{self.prog} --help`", file=sys.stderr)
+        raise SystemExit(EXIT_BAD_INPUT)
+
+
+def _number(lo: float, hi: float, *, low_open: bool = False, unit: str = ""):
+    """An argparse type: a finite float in [lo, hi] (or (lo, hi] with ``low_open``)."""
+
+    def convert(text: str) -> float:
+        try:
+            val = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        bad = not math.isfinite(val) or val > hi or (val <= lo if low_open else val < lo)
+        if bad:
+            side = "(" if low_open else "["
+            raise argparse.ArgumentTypeError(f"{text} is not in {side}{lo:g}, {hi:g}]{unit}")
+        return val
+
+    return convert
+
+
+def _integer(lo: int, hi: int):
+    """An argparse type: an integer in [lo, hi]."""
+
+    def convert(text: str) -> int:
+        try:
+            val = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if not lo <= val <= hi:
+            raise argparse.ArgumentTypeError(f"{text} is not in [{lo}, {hi}]")
+        return val
+
+    return convert
+
+
+SEED = _integer(0, 2**63 - 1)
+VEHICLE_ID = _integer(1, 255)
+DELAY = _number(0.0, 60.0, unit=" s")
+DURATION = _number(0.0, 1e5, low_open=True, unit=" s")
+_ZENOH_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
+
+
+def zenoh_endpoint(text: str) -> str:
+    """An argparse type: a Zenoh endpoint ``PROTOCOL/HOST:PORT`` (e.g. ``tcp/10.0.0.2:7447``)."""
+    import re
+
+    m = re.fullmatch(r"([a-z]+)/(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(\d{1,5})(#.*)?", text)
+    hint = "a Zenoh endpoint PROTOCOL/HOST:PORT, e.g. tcp/192.168.1.10:7447"
+    if not m:
+        raise argparse.ArgumentTypeError(f"{text!r} is not {hint}")
+    if m.group(1) not in _ZENOH_PROTOCOLS:
+        raise argparse.ArgumentTypeError(
+            f"unknown protocol {m.group(1)!r} in {text!r} (use {', '.join(_ZENOH_PROTOCOLS)})"
+        )
+    if not 0 <= int(m.group(3)) <= 65535:
+        raise argparse.ArgumentTypeError(f"port {m.group(3)} out of range in {text!r}")
+    return text
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
@@ -24,9 +90,15 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             print(f"{name:28s} {ex.title}")
         return EXIT_OK if args.list else EXIT_BAD_INPUT
     if args.name not in table:
-        print(f"refswarm reproduce: unknown name {args.name!r}; known names:", file=sys.stderr)
-        for name in table:
-            print(f"  {name}", file=sys.stderr)
+        import difflib
+
+        close = difflib.get_close_matches(args.name, list(table), n=3, cutoff=0.5)
+        hint = f"did you mean {', '.join(close)}?" if close else "no close match"
+        print(
+            f"refswarm reproduce: unknown name {args.name!r}; {hint} "
+            "(`refswarm reproduce --list` lists them)",
+            file=sys.stderr,
+        )
         return EXIT_BAD_INPUT
     out = Path(args.out) if args.out else Path("runs") / args.name
     metrics = reproduce(args.name, out)
@@ -39,9 +111,9 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from refswarm.missions.build import Overrides
+    from refswarm.missions.build import OverrideError, Overrides
     from refswarm.missions.loader import MissionError
-    from refswarm.missions.rundir import resolve, run_mission
+    from refswarm.missions.rundir import OutputError, resolve, run_mission
 
     mavlink = args.mavlink or args.stream_setpoints
     if args.transport == "inproc" and mavlink:
@@ -64,9 +136,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     external = ()
     if args.external:
         try:
-            external = tuple(int(x) for x in args.external.split(","))
-        except ValueError:
-            print("refswarm run: --external takes vehicle ids, e.g. 3,4", file=sys.stderr)
+            external = tuple(VEHICLE_ID(x) for x in args.external.split(","))
+        except argparse.ArgumentTypeError:
+            print("refswarm run: --external takes vehicle ids 1..255, e.g. 3,4", file=sys.stderr)
             return EXIT_BAD_INPUT
     for name in ("delay", "jitter", "duration"):
         val = getattr(args, name)
@@ -114,6 +186,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
             sc, out, _ = run_mission(path, args.out, ov, transport=args.transport, launch=launch)
         else:
             sc, out = _run_with_progress(path, args.out, ov, args.transport, launch)
+    except OutputError as exc:
+        print(f"refswarm run: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OverrideError as exc:
+        print(f"refswarm run: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except MissionError as exc:
         print(f"refswarm: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -123,19 +201,37 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if sc.get("interrupted"):
         print(f"refswarm: interrupted; wrote what was recorded to {out}/", file=sys.stderr)
         return 130
-    m = sc["metrics"]
-    status = "PASSED" if sc["passed"] else "FAILED"
-    print(
-        f"{sc['mission']} (seed {sc['seed']}): {status}, score {sc['score']:.0f}; "
-        f"min separation {m['min_separation_m']:.3f} m, decisions {m['decisions']}, "
-        f"{m['comm_bytes']} B sent vs {m['baseline_broadcast_bytes']} B baseline "
-        f"(x{m['bandwidth_saving']:.0f}), real-time factor {m['realtime_factor']:.1f}"
-    )
+    if sc.get("failure"):
+        f = sc["failure"]
+        print(
+            f"{sc['mission']} (seed {sc['seed']}): FAILED at t = {f['t_s']:g} s: vehicle "
+            f"{f['vehicle']}: {f['reason']}; wrote {out}/score.json",
+            file=sys.stderr,
+        )
+        return EXIT_FAILED
+    print(summary_line(sc))
     for name, c in sc["criteria"].items():
         if not c["passed"]:
             print(f"  failed: {name} = {c['value']} (limit {c['limit']})")
     print(f"wrote {out}/ (score.json, telemetry.csv, decisions.json, figure.png, mission.yaml)")
     return EXIT_OK if sc["passed"] else EXIT_FAILED
+
+
+def summary_line(sc: dict) -> str:
+    """The one-line result of a run."""
+    m = sc["metrics"]
+    status = "PASSED" if sc["passed"] else "FAILED"
+    sent = f"{m['comm_bytes']} B sent"
+    if m["comm_bytes"]:
+        sent += f" vs {m['baseline_broadcast_bytes']} B baseline (x{m['bandwidth_saving']:.0f})"
+    rtf = m.get("realtime_factor")
+    return (
+        f"{sc['mission']} (seed {sc['seed']}): {status}, score {sc['score']:.0f}; "
+        f"min separation {m['min_separation_m']:.3f} m, decisions {m['decisions']}, {sent}, "
+        f"real-time factor {rtf:.1f}"
+        if rtf is not None
+        else f"{sc['mission']} (seed {sc['seed']}): {status}, score {sc['score']:.0f}; {sent}"
+    )
 
 
 def _launch_error():
@@ -194,7 +290,7 @@ def _cmd_vehicle(args: argparse.Namespace) -> int:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from refswarm.missions.build import build
+    from refswarm.missions.build import advice, build
     from refswarm.missions.loader import MissionError, load
     from refswarm.missions.rundir import resolve
 
@@ -202,7 +298,6 @@ def _cmd_check(args: argparse.Namespace) -> int:
     try:
         mission, lines, _ = load(path)
         scn = build(mission, lines, str(path))
-        _check_criteria(mission, lines, str(path))
     except MissionError as exc:
         print(f"refswarm: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -210,20 +305,12 @@ def _cmd_check(args: argparse.Namespace) -> int:
         f"{path}: ok ({mission.name}: {len(scn.vehicles)} vehicles, {len(mission.tasks)} tasks, "
         f"{len(mission.rules)} rules, {mission.duration_s:g} s)"
     )
+    facts, warnings = advice(mission)
+    for line in facts:
+        print(f"  {line}")
+    for line in warnings:
+        print(f"  warning: {line}")
     return EXIT_OK
-
-
-def _check_criteria(mission, lines, source) -> None:
-    from refswarm.missions.loader import error_at
-    from refswarm.missions.scoring import EXTRA_KEYS, METRIC_KEYS, parse_criterion
-
-    for name, text in mission.criteria.items():
-        if name not in METRIC_KEYS and name not in EXTRA_KEYS:
-            raise error_at(source, lines, ("criteria", name), f"unknown metric {name!r}")
-        try:
-            parse_criterion(text)
-        except ValueError as exc:
-            raise error_at(source, lines, ("criteria", name), str(exc)) from None
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
@@ -409,10 +496,13 @@ def _cmd_stream(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from refswarm.missions.mavlink_run import add_run_arguments, add_vehicle_arguments
 
-    parser = argparse.ArgumentParser(
+    from refswarm import __version__
+
+    parser = Parser(
         prog="refswarm",
         description="Cooperative adaptive control of unmanned-vehicle teams (after Morel, 2009).",
     )
+    parser.add_argument("--version", action="version", version=f"refswarm {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     rep = sub.add_parser("reproduce", help="reproduce a dissertation example (figure + metrics)")
     rep.add_argument("name", nargs="?", help="example name (see --list)")
@@ -422,11 +512,11 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run a mission (file or bundled name) and score it")
     run.add_argument("mission", help="mission file, or the name of a bundled mission")
     run.add_argument("--out", help="run directory (default runs/<mission>-s<seed>/)")
-    run.add_argument("--seed", type=int, help="override the mission seed")
-    run.add_argument("--delay", type=float, help="override the link delay (s), every link")
-    run.add_argument("--jitter", type=float, help="override the link jitter (s), every link")
+    run.add_argument("--seed", type=SEED, help="override the mission seed (0..2^63-1)")
+    run.add_argument("--delay", type=DELAY, help="override the link delay (s, 0..60), every link")
+    run.add_argument("--jitter", type=DELAY, help="override the link jitter (s, 0..60), every link")
     run.add_argument("--loss", type=float, help="Bernoulli loss probability on every link")
-    run.add_argument("--duration", type=float, help="override the mission duration (s)")
+    run.add_argument("--duration", type=DURATION, help="override the mission duration (s, > 0)")
     run.add_argument(
         "--transport",
         choices=["inproc", "zenoh"],
@@ -438,11 +528,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--zenoh-connect",
+        type=zenoh_endpoint,
         metavar="tcp/HOST:PORT",
         help="use this Zenoh router instead of an embedded one (teams across machines)",
     )
     run.add_argument(
         "--zenoh-listen",
+        type=zenoh_endpoint,
         metavar="tcp/ADDR:PORT",
         help="where the embedded router listens (default: a free port on 127.0.0.1); "
         "e.g. tcp/0.0.0.0:7447 to let vehicles on other machines connect",
@@ -463,23 +555,38 @@ def build_parser() -> argparse.ArgumentParser:
         "read from the environment variable REFSWARM_KEY (64 hex digits).",
     )
     veh.add_argument("mission", help="mission file (the same file as the launcher's)")
-    veh.add_argument("--id", type=int, required=True, help="vehicle id in the mission")
-    veh.add_argument("--connect", required=True, metavar="tcp/HOST:PORT", help="Zenoh router")
-    veh.add_argument("--run-id", required=True, help="the launcher's run id")
-    veh.add_argument("--seed", type=int)
-    veh.add_argument("--delay", type=float)
-    veh.add_argument("--jitter", type=float)
-    veh.add_argument("--loss", type=float)
-    veh.add_argument("--duration", type=float)
-    veh.add_argument("--realtime", action="store_true")
+    veh.add_argument(
+        "--id", type=VEHICLE_ID, required=True, help="this vehicle's id in the mission (1..255)"
+    )
+    veh.add_argument(
+        "--connect",
+        type=zenoh_endpoint,
+        required=True,
+        metavar="tcp/HOST:PORT",
+        help="the Zenoh router of the run (the launcher prints it)",
+    )
+    veh.add_argument("--run-id", required=True, help="the launcher's run id (names the Zenoh keys)")
+    veh.add_argument("--seed", type=SEED, help="the run's seed (as given to `refswarm run`)")
+    veh.add_argument("--delay", type=DELAY, help="link delay override, s (as for `run`)")
+    veh.add_argument("--jitter", type=DELAY, help="link jitter override, s (as for `run`)")
+    veh.add_argument("--loss", type=float, help="Bernoulli loss override (as for `run`)")
+    veh.add_argument("--duration", type=DURATION, help="duration override, s (as for `run`)")
+    veh.add_argument(
+        "--realtime", action="store_true", help="follow the wall clock instead of the lockstep"
+    )
     add_vehicle_arguments(veh)
     veh.set_defaults(func=_cmd_vehicle)
-    chk = sub.add_parser("check", help="validate a mission file")
-    chk.add_argument("mission")
+    chk = sub.add_parser(
+        "check", help="validate a mission file (as `run` does), print its spacing and warnings"
+    )
+    chk.add_argument("mission", help="mission file, or the name of a bundled mission")
     chk.set_defaults(func=_cmd_check)
     lst = sub.add_parser("list", help="list the bundled missions")
     lst.set_defaults(func=_cmd_list)
-    sch = sub.add_parser("schema", help="print the mission files' JSON Schema")
+    sch = sub.add_parser(
+        "schema",
+        help="print the mission files' JSON Schema (fields, units, ranges, metric names)",
+    )
     sch.set_defaults(func=_cmd_schema)
 
     sitl = sub.add_parser(
@@ -555,11 +662,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _debug() -> bool:
+    return os.environ.get("REFSWARM_DEBUG", "") not in ("", "0")
+
+
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    if not _debug():  # numerical warnings of a failing mission are reported as its failure
+        warnings.filterwarnings("ignore", category=RuntimeWarning)
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        args, extra = parser.parse_known_args(argv)
+        if extra:
+            sub = f"refswarm {args.command}"
+            print(
+                f"{sub}: unrecognized arguments: {' '.join(extra)}; see `{sub} --help`",
+                file=sys.stderr,
+            )
+            return EXIT_BAD_INPUT
     except SystemExit as exc:  # argparse exits 2 on bad arguments, 0 on --help
         return int(exc.code or 0)
     try:
@@ -571,9 +691,10 @@ def main(argv: list[str] | None = None) -> int:
         print("refswarm: interrupted", file=sys.stderr)
         return 130
     except Exception as exc:  # noqa: BLE001 - the command line must not show a traceback
-        print(f"refswarm: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
-        if os.environ.get("REFSWARM_DEBUG"):
-            raise
+        reason = str(exc).splitlines()[0][:300] if str(exc) else ""
+        print(f"refswarm: internal error: {type(exc).__name__}: {reason}", file=sys.stderr)
+        if _debug():
+            traceback.print_exc()
         return EXIT_INTERNAL
 
 

@@ -14,7 +14,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
-from refswarm.missions.build import Overrides, build
+from refswarm.missions.build import Overrides, VehicleFailure, build, validate
 from refswarm.missions.loader import load
 from refswarm.missions.plots import plot_run
 from refswarm.missions.reproduce.output import write_metrics
@@ -22,6 +22,45 @@ from refswarm.missions.runner import RunResult, run
 from refswarm.missions.scoring import score
 
 LIBRARY = Path(__file__).parent / "library"
+RUNS = Path("runs")
+PROBE = ".refswarm-write-probe"
+
+
+class OutputError(ValueError):
+    """The output directory cannot be used (reported before the simulation starts)."""
+
+
+def run_dir(name: str, seed: int, out: str | Path | None = None) -> Path:
+    """``out``, or ``runs/<name>-s<seed>/``, which never leaves ``runs/`` (the name is a slug;
+    this is checked again here, since the run directory is written to)."""
+    if out:
+        return Path(out)
+    path = RUNS / f"{name}-s{seed}"
+    if path.parent != RUNS or not path.resolve().is_relative_to(RUNS.resolve()):
+        raise OutputError(f"mission name {name!r} would leave {RUNS}/")
+    return path
+
+
+def prepare_output(out_dir: Path) -> Path:
+    """Create ``out_dir`` and write (then remove) a probe file in it: an unusable ``--out``
+    fails here, before the simulation, not after it."""
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise OutputError(f"--out {out_dir}: exists and is not a directory") from None
+    except NotADirectoryError:
+        raise OutputError(f"--out {out_dir}: a parent of it is a file, not a directory") from None
+    except OSError as exc:
+        raise OutputError(f"--out {out_dir}: cannot create it ({exc.strerror})") from None
+    if not out_dir.is_dir():
+        raise OutputError(f"--out {out_dir}: not a directory")
+    probe = out_dir / PROBE
+    try:
+        probe.write_bytes(b"refswarm")
+        probe.unlink()
+    except OSError as exc:
+        raise OutputError(f"--out {out_dir}: cannot write in it ({exc.strerror})") from None
+    return out_dir
 
 
 def resolve(name_or_path: str) -> Path:
@@ -78,6 +117,30 @@ def write_run(
         plot_run(result, out_dir / "figure.png", log["decisions"])
 
 
+def failure_score(name: str, seed: int, exc: VehicleFailure) -> dict:
+    """score.json of a run that a vehicle's failure stopped (exit code 1)."""
+    return {
+        "mission": name,
+        "seed": seed,
+        "passed": False,
+        "score": 0.0,
+        "criteria": {},
+        "metrics": {},
+        "failure": {
+            "vehicle": exc.vehicle,
+            "tick": exc.tick,
+            "t_s": exc.t_s,
+            "reason": exc.reason,
+        },
+    }
+
+
+def write_failure(out_dir: Path, sc: dict, text: str, ov: Overrides) -> None:
+    write_metrics(out_dir / "score.json", sc)
+    (out_dir / "mission.yaml").write_text(text)
+    (out_dir / "overrides.json").write_text(json.dumps(asdict(ov), indent=2) + "\n")
+
+
 def run_mission(
     mission_path: str | Path,
     out: str | Path | None = None,
@@ -97,8 +160,9 @@ def run_mission(
     """
     ov = overrides or Overrides()
     mission, lines, text = load(mission_path)
+    validate(mission, lines, str(mission_path), ov)
     seed = mission.seed if ov.seed is None else ov.seed
-    out_dir = Path(out) if out else Path("runs") / f"{mission.name}-s{seed}"
+    out_dir = prepare_output(run_dir(mission.name, seed, out))
     if transport == "zenoh":
         from refswarm.missions.launcher import LaunchOptions, run_processes
 
@@ -109,7 +173,12 @@ def run_mission(
     elif transport == "inproc":
         scn = build(mission, lines, str(mission_path), ov)
         hook = None if progress is None else (lambda k, wall: progress(scn, k, wall))
-        result = run(scn, progress=hook)
+        try:
+            result = run(scn, progress=hook)
+        except VehicleFailure as exc:
+            sc = failure_score(mission.name, scn.seed, exc)
+            write_failure(out_dir, sc, text, ov)
+            return sc, out_dir, None
         figures = None
     else:
         raise ValueError(f"unknown transport {transport!r}")
@@ -136,4 +205,15 @@ def run_mission(
     return sc, out_dir, result
 
 
-__all__ = ["LIBRARY", "bundled", "resolve", "run_mission", "write_run", "write_telemetry"]
+__all__ = [
+    "LIBRARY",
+    "OutputError",
+    "bundled",
+    "failure_score",
+    "prepare_output",
+    "resolve",
+    "run_dir",
+    "run_mission",
+    "write_run",
+    "write_telemetry",
+]

@@ -9,30 +9,65 @@ loss, per link), scheduled failures and the pass criteria over the score metrics
 
 from __future__ import annotations
 
+import re
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, field_validator
 
-Vec = Annotated[list[float], Field(min_length=2, max_length=3)]
+#: Physical ranges of the numbers in a mission file (every number must also be finite).
+MAX_COORD_M = 1e6  # positions, offsets, distances: 1000 km
+MAX_SPEED_MPS = 1e3
+MAX_DURATION_S = 1e5  # about 28 h of simulated time
+MAX_DELAY_S = 60.0
+MIN_DT_S = 1e-4
+MAX_DT_S = 1.0
+#: Longest lists (the loader refuses any list longer than 10 000 before this).
+MAX_VEHICLES = 255  # the id range 1..255
+MAX_OBSTACLES = 1000
+MAX_WAYPOINTS = 1000
+
+Coord = Annotated[float, Field(ge=-MAX_COORD_M, le=MAX_COORD_M)]
+Speed = Annotated[float, Field(ge=-MAX_SPEED_MPS, le=MAX_SPEED_MPS)]
+#: A position-like vector of the mission's dimension (``dim``), m.
+Vec = Annotated[list[Coord], Field(min_length=2, max_length=3)]
+#: A velocity vector of the mission's dimension, m/s.
+VelVec = Annotated[list[Speed], Field(min_length=2, max_length=3)]
+Length = Annotated[float, Field(gt=0, le=MAX_COORD_M)]
+Option = (
+    Annotated[int, Field(ge=-(10**9), le=10**9)] | Annotated[float, Field(ge=-1e12, le=1e12)] | None
+)
+SLUG = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
 
 
 class _M(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class ReferenceSpec(_M):
     """Reference-system parameters: (10.3) and the spec's validated proposals (§2.6)."""
 
-    zeta: float = Field(0.9, gt=0, description="damping (10.3)")
-    omega0: float = Field(0.7, gt=0, description="natural frequency, rad/s (10.3)")
-    alpha: float = Field(-0.5, description="d^-6 coefficient of (10.7), m^7/s^2")
-    beta: float = Field(0.5, gt=0, description="d^-12 coefficient of (10.7), m^13/s^2")
-    gamma: float = Field(8.0, ge=0, description="obstacle coefficient of (10.8), m^3/s^2")
-    r_cut: float = Field(6.0, gt=0, description="collision cut-off (force-shifted), m")
-    r_obstacle: float = Field(4.0, gt=0, description="obstacle activation radius, m")
+    zeta: float = Field(0.9, gt=0, le=100, description="damping (10.3)")
+    omega0: float = Field(0.7, gt=0, le=100, description="natural frequency, rad/s (10.3)")
+    alpha: float = Field(
+        -0.5,
+        ge=-1e9,
+        lt=0,
+        description="d^-6 coefficient of (10.7), m^7/s^2 (attraction: negative)",
+    )
+    beta: float = Field(
+        0.5,
+        gt=0,
+        le=1e12,
+        description="d^-12 coefficient of (10.7), m^13/s^2; the references' zero-force "
+        "spacing is (beta/|alpha|)^(1/6) m (defaults: 1 m; `refswarm check` prints it)",
+    )
+    gamma: float = Field(8.0, ge=0, le=1e9, description="obstacle coefficient of (10.8), m^3/s^2")
+    r_cut: float = Field(6.0, gt=0, le=1e4, description="collision cut-off (force-shifted), m")
+    r_obstacle: float = Field(4.0, gt=0, le=1e4, description="obstacle activation radius, m")
     accel_max: float | None = Field(
         None,
         gt=0,
+        le=1e4,
         description="EXTENSION: smooth isotropic limit of every reference acceleration, m/s^2 "
         "(refswarm.dynamics.team_reference.limit_acceleration); choose it below what the vehicles can "
         "do, e.g. (thrust - drag at cruise) / heaviest mass with a margin for the controller; "
@@ -41,27 +76,35 @@ class ReferenceSpec(_M):
     speed_max: float | None = Field(
         None,
         gt=0,
+        le=MAX_SPEED_MPS,
         description="EXTENSION: soft speed limit of the references, m/s (a governor inside the "
         "acceleration limit; needs accel_max); null: none",
     )
     closing_damping: float = Field(
         0.0,
         ge=0,
+        le=1e3,
         description="EXTENSION: anticipatory pair term, 1/s: references closing on each other "
         "within r_damping are pushed apart in proportion to the closing speed "
         "(refswarm.dynamics.team_reference.closing_damping_force); needed with a low accel_max when "
         "groups cross head-on; 0 (default): off, the dissertation's (10.7) only",
     )
-    r_damping: float = Field(5.0, gt=0, description="range of closing_damping, m")
+    r_damping: float = Field(5.0, gt=0, le=1e4, description="range of closing_damping, m")
 
 
 class VehicleSpec(_M):
-    id: int = Field(ge=1, le=255)
-    kind: str | None = Field(None, description="vehicle kind (ideal, pointmass, ...)")
-    role: Literal["master", "slave", "member"] = "member"
-    position: Vec | None = Field(None, description="initial reference position (else random)")
-    velocity: Vec | None = None
-    options: dict[str, float | int | None] | None = None
+    id: int = Field(ge=1, le=255, description="vehicle id, 1..255, unique in the team")
+    kind: str | None = Field(None, description="vehicle kind (default: team.kind)")
+    role: Literal["master", "slave", "member"] = Field(
+        "member", description="at most one master (the centralized decision maker)"
+    )
+    position: Vec | None = Field(
+        None, description="initial reference position, m, `dim` numbers (else random)"
+    )
+    velocity: VelVec | None = Field(None, description="initial velocity, m/s, `dim` numbers")
+    options: dict[str, Option] | None = Field(
+        None, description="options of the vehicle's kind (see team.kind), over team.options"
+    )
     perturbation: float | None = Field(
         None,
         ge=0,
@@ -73,63 +116,142 @@ class VehicleSpec(_M):
 class InitialSpec(_M):
     """Random initial reference positions (spec §2.6): a disc about the first desired point."""
 
-    spread_radius: float = Field(3.0, ge=0)
-    min_spacing: float = Field(1.0, ge=0)
+    spread_radius: float = Field(3.0, ge=0, le=1e5, description="m")
+    min_spacing: float = Field(1.0, ge=0, le=1e4, description="m")
 
 
 class TeamSpec(_M):
-    vehicles: list[VehicleSpec] = Field(min_length=1)
-    groups: dict[str, list[int]] = Field(default_factory=dict)
-    kind: str = "ideal"
-    options: dict[str, float | int | None] = Field(default_factory=dict)
+    vehicles: list[VehicleSpec] = Field(min_length=1, max_length=MAX_VEHICLES)
+    groups: dict[str, Annotated[list[int], Field(max_length=MAX_VEHICLES)]] = Field(
+        default_factory=dict, max_length=MAX_VEHICLES
+    )
+    kind: str = Field("ideal", description="vehicle kind (filled in by refswarm schema)")
+    options: dict[str, Option] = Field(default_factory=dict)
     perturbation: float = Field(0.0, ge=0, lt=1)
     initial: InitialSpec = InitialSpec()
 
 
 class TrajectorySpec(_M):
-    """A desired trajectory (dynamics/trajectories.py)."""
+    """A desired trajectory (dynamics/trajectories.py); one model per ``type`` below."""
 
-    type: Literal["line", "sinusoid", "circle", "hold", "waypoints", "lawnmower"]
-    origin: Vec | None = None
-    velocity: Vec | None = None
-    amplitude: Vec | None = None
-    period: float | None = Field(None, gt=0)
-    phase: float = 0.0
-    center: Vec | None = None
-    radius: float | None = Field(None, gt=0)
-    point: Vec | None = None
-    points: list[Vec] | None = None
-    speed: float | None = Field(None, gt=0)
-    leg_length: float | None = Field(None, gt=0)
-    lane_spacing: float | None = Field(None, gt=0)
-    legs: int | None = Field(None, ge=1)
+    type: str
+
+
+class LineTrajectory(TrajectorySpec):
+    """p(t) = origin + velocity t."""
+
+    type: Literal["line"]
+    origin: Vec
+    velocity: VelVec
+
+
+class SinusoidTrajectory(TrajectorySpec):
+    """p(t) = origin + velocity t + amplitude sin(2 pi t / period + phase)."""
+
+    type: Literal["sinusoid"]
+    origin: Vec
+    velocity: VelVec
+    amplitude: Vec
+    period: float = Field(gt=0, le=MAX_DURATION_S, description="s")
+    phase: float = Field(0.0, ge=-1e3, le=1e3, description="rad")
+
+
+class CircleTrajectory(TrajectorySpec):
+    """A horizontal circle about ``center``."""
+
+    type: Literal["circle"]
+    center: Vec
+    radius: Length = Field(description="m")
+    period: float = Field(gt=0, le=MAX_DURATION_S, description="s (one revolution)")
+    phase: float = Field(0.0, ge=-1e3, le=1e3, description="rad")
+
+
+class HoldTrajectory(TrajectorySpec):
+    """Stay at ``point``."""
+
+    type: Literal["hold"]
+    point: Vec
+
+
+class WaypointsTrajectory(TrajectorySpec):
+    """Straight legs through ``points`` at constant ``speed``, then hold the last one."""
+
+    type: Literal["waypoints"]
+    points: list[Vec] = Field(min_length=2, max_length=MAX_WAYPOINTS)
+    speed: float = Field(gt=0, le=MAX_SPEED_MPS, description="m/s")
+
+
+class LawnmowerTrajectory(TrajectorySpec):
+    """A boustrophedon survey: ``legs`` legs of ``leg_length`` m along x, ``lane_spacing`` m
+    apart, turning to ``side`` (+1: +y, -1: -y)."""
+
+    type: Literal["lawnmower"]
+    origin: Vec
+    leg_length: Length = Field(description="m")
+    lane_spacing: Length = Field(description="m")
+    speed: float = Field(gt=0, le=MAX_SPEED_MPS, description="m/s")
+    legs: int = Field(ge=1, le=10_000)
     side: Literal[-1, 1] = 1
+
+
+#: Any trajectory, told apart by its ``type`` (a discriminated union).
+AnyTrajectory = Annotated[
+    LineTrajectory
+    | SinusoidTrajectory
+    | CircleTrajectory
+    | HoldTrajectory
+    | WaypointsTrajectory
+    | LawnmowerTrajectory,
+    Field(discriminator="type"),
+]
+TRAJECTORY_TYPES = ("line", "sinusoid", "circle", "hold", "waypoints", "lawnmower")
+
+
+def _named_or_inline(v) -> str:
+    return "inline" if isinstance(v, dict) else "name"
+
+
+TrajectoryRef = Annotated[
+    Annotated[str, Tag("name")] | Annotated[AnyTrajectory, Tag("inline")],
+    Discriminator(_named_or_inline),
+]
 
 
 class ActionSpec(_M):
     vehicles: str | list[int] = Field(
         "all", description="all | payload | rest | a group name | a list of ids"
     )
-    trajectory: str | TrajectorySpec | None = Field(
+    trajectory: TrajectoryRef | None = Field(
         None,
         description="a named trajectory, an inline one, 'payload' (hold at the decision's "
         "point) or 'task:N' (the vehicle's trajectory in task N)",
     )
-    offset: Vec | None = Field(None, description="added to the trajectory")
+    offset: Vec | None = Field(None, description="added to the trajectory, m")
     lane_offset: Vec | None = Field(
         None, description="the j-th selected vehicle gets j * lane_offset added"
     )
-    blend_s: float = Field(0.0, ge=0, description="quintic blend duration (C^2)")
-    beta: float | None = Field(None, gt=0, description="new beta of (10.7), ramped")
-    ramp_s: float = Field(0.0, ge=0, description="log-smoothstep ramp of beta (spec §3.1)")
-    pair_beta_scale: float | None = Field(None, gt=0, description="beta factor inside the set")
+    blend_s: float = Field(
+        0.0, ge=0, le=MAX_DURATION_S, description="quintic blend duration (C^2), s"
+    )
+    beta: float | None = Field(
+        None,
+        gt=0,
+        le=1e12,
+        description="new beta of (10.7), ramped; spacing (beta/|alpha|)^(1/6) m",
+    )
+    ramp_s: float = Field(
+        0.0, ge=0, le=MAX_DURATION_S, description="log-smoothstep ramp of beta, s"
+    )
+    pair_beta_scale: float | None = Field(
+        None, gt=0, le=1e6, description="beta factor inside the set"
+    )
     deactivate: bool = Field(False, description="drop the vehicles (vehicle lost, §1.7)")
 
 
 class TaskSpec(_M):
     number: int = Field(ge=1, le=255)
-    name: str
-    actions: list[ActionSpec] = Field(default_factory=list)
+    name: str = Field(max_length=200)
+    actions: list[ActionSpec] = Field(default_factory=list, max_length=1000)
     once_per_ref: bool = True
 
 
@@ -137,24 +259,28 @@ class RuleSpec(_M):
     """A decision rule: ``at_s`` (timed, by ``issuer``) or ``on`` an event."""
 
     task: int = Field(ge=1, le=255)
-    at_s: float | None = Field(None, ge=0)
-    issuer: int | None = None
+    at_s: float | None = Field(None, ge=0, le=MAX_DURATION_S, description="s")
+    issuer: int | None = Field(None, ge=1, le=255)
     on: Literal["target_detected", "target_reached", "vehicle_lost"] | None = None
-    select: int = Field(0, ge=0, description="send the N vehicles closest to the point")
-    vehicles: list[int] = Field(default_factory=list)
-    lead_s: float = Field(0.0, ge=0, description="stamp the decision this far in the future")
+    select: int = Field(
+        0, ge=0, le=MAX_VEHICLES, description="send the N vehicles closest to the point"
+    )
+    vehicles: list[int] = Field(default_factory=list, max_length=MAX_VEHICLES)
+    lead_s: float = Field(
+        0.0, ge=0, le=MAX_DELAY_S, description="stamp the decision this far in the future, s"
+    )
 
 
 class DecisionSpec(_M):
     mode: Literal["centralized", "decentralized"] = "centralized"
-    master: int | None = None
+    master: int | None = Field(None, ge=1, le=255)
 
 
 class TargetSpec(_M):
     position: Vec
-    detection_radius: float = Field(20.0, gt=0)
-    identification_radius: float = Field(0.5, gt=0)
-    investigators: int = Field(2, ge=1)
+    detection_radius: Length = Field(20.0, description="m")
+    identification_radius: Length = Field(0.5, description="m")
+    investigators: int = Field(2, ge=1, le=MAX_VEHICLES, description="at most the team size")
 
 
 class LossSpec(_M):
@@ -167,47 +293,70 @@ class LossSpec(_M):
 
 
 class LinkOverride(_M):
-    from_: list[int] = Field(alias="from")
-    to: list[int]
-    delay_s: float | None = Field(None, ge=0)
-    jitter_s: float | None = Field(None, ge=0)
+    from_: list[int] = Field(alias="from", max_length=MAX_VEHICLES)
+    to: list[int] = Field(max_length=MAX_VEHICLES)
+    delay_s: float | None = Field(None, ge=0, le=MAX_DELAY_S, description="s")
+    jitter_s: float | None = Field(None, ge=0, le=MAX_DELAY_S, description="s")
     loss: LossSpec | None = None
 
 
 class LinkSpec(_M):
-    delay_s: float = Field(0.0, ge=0)
-    jitter_s: float = Field(0.0, ge=0)
+    delay_s: float = Field(0.0, ge=0, le=MAX_DELAY_S, description="s")
+    jitter_s: float = Field(0.0, ge=0, le=MAX_DELAY_S, description="s")
     loss: LossSpec = LossSpec()
-    links: list[LinkOverride] = Field(default_factory=list)
-    retry_s: float = Field(1.0, gt=0, description="first re-broadcast after this long")
-    max_retry_interval_s: float = Field(4.0, gt=0)
-    reack_s: float = Field(2.0, gt=0)
+    links: list[LinkOverride] = Field(default_factory=list, max_length=1000)
+    retry_s: float = Field(
+        1.0, gt=0, le=MAX_DELAY_S, description="first re-broadcast after this long, s"
+    )
+    max_retry_interval_s: float = Field(4.0, gt=0, le=MAX_DELAY_S, description="s")
+    reack_s: float = Field(2.0, gt=0, le=MAX_DELAY_S, description="s")
 
 
 class FailureSpec(_M):
-    vehicle: int
-    at_s: float = Field(ge=0)
+    vehicle: int = Field(ge=1, le=255)
+    at_s: float = Field(ge=0, le=MAX_DURATION_S, description="s")
 
 
 class Mission(_M):
     """A refswarm mission file."""
 
-    name: str
-    description: str = ""
-    duration_s: float = Field(gt=0)
-    dt_ref: float = Field(0.01, gt=0, description="reference-system step, s")
-    seed: int = Field(0, ge=0)
-    dim: Literal[2, 3] = 2
-    history_s: float = Field(30.0, gt=0, description="replica history horizon H")
-    record_every: int = Field(10, ge=1, description="recorder sample every N ticks")
-    checksum_period_s: float = Field(0.0, ge=0, description="0: no checksum exchange")
-    blend_omega: float = Field(2.0, gt=0, description="setpoint correction w_b (spec §4.3)")
-    observer: int | None = Field(None, description="vehicle whose view of the team is plotted")
-    safety_distance_m: float = Field(0.5, gt=0, description="d_safe: closer is a collision")
+    name: str = Field(
+        description="a slug: 1-64 letters, digits, '-' or '_' (it names the run directory)"
+    )
+    description: str = Field("", max_length=10_000)
+    duration_s: float = Field(gt=0, le=MAX_DURATION_S, description="simulated time, s")
+    dt_ref: float = Field(
+        0.01,
+        ge=MIN_DT_S,
+        le=MAX_DT_S,
+        description="reference-system step, s (at most duration_s)",
+    )
+    seed: int = Field(0, ge=0, le=2**63 - 1)
+    dim: Literal[2, 3] = Field(2, description="2 or 3; every vector has dim numbers")
+    history_s: float = Field(
+        30.0,
+        gt=0,
+        le=3600,
+        description="replica history horizon H, s: longer than the worst link delay + jitter "
+        "plus the first re-broadcast (link.retry_s), so that late decisions can be replayed",
+    )
+    record_every: int = Field(10, ge=1, le=10**6, description="recorder sample every N ticks")
+    checksum_period_s: float = Field(
+        0.0, ge=0, le=MAX_DURATION_S, description="0: no checksum exchange"
+    )
+    blend_omega: float = Field(2.0, gt=0, le=1e3, description="setpoint correction w_b, rad/s")
+    observer: int | None = Field(
+        None, ge=1, le=255, description="vehicle whose view of the team is plotted"
+    )
+    safety_distance_m: float = Field(
+        0.5, gt=0, le=1e4, description="d_safe: closer is a collision, m"
+    )
     ablation_ignore_stamps: bool = Field(
         False, description="diagnostic only: receivers apply late decisions at receipt"
     )
-    final_window_s: float = Field(5.0, gt=0, description="window of final_* metrics")
+    final_window_s: float = Field(
+        5.0, gt=0, le=MAX_DURATION_S, description="window of final_* metrics, s"
+    )
     home: list[float] | None = Field(
         None,
         min_length=3,
@@ -217,18 +366,79 @@ class Mission(_M):
     reference: ReferenceSpec = ReferenceSpec()
     team: TeamSpec
     decision_making: DecisionSpec = DecisionSpec()
-    obstacles: list[Vec] = Field(default_factory=list)
-    targets: list[TargetSpec] = Field(default_factory=list)
-    trajectories: dict[str, TrajectorySpec] = Field(default_factory=dict)
-    tasks: list[TaskSpec] = Field(min_length=1)
-    rules: list[RuleSpec] = Field(default_factory=list)
+    obstacles: list[Vec] = Field(
+        default_factory=list, max_length=MAX_OBSTACLES, description="obstacle points, m"
+    )
+    targets: list[TargetSpec] = Field(default_factory=list, max_length=100)
+    trajectories: dict[str, AnyTrajectory] = Field(default_factory=dict, max_length=1000)
+    tasks: list[TaskSpec] = Field(min_length=1, max_length=255)
+    rules: list[RuleSpec] = Field(default_factory=list, max_length=1000)
     link: LinkSpec = LinkSpec()
-    failures: list[FailureSpec] = Field(default_factory=list)
-    criteria: dict[str, str] = Field(default_factory=dict)
+    failures: list[FailureSpec] = Field(default_factory=list, max_length=MAX_VEHICLES)
+    criteria: dict[str, str] = Field(
+        default_factory=dict,
+        max_length=200,
+        description="pass criteria: metric name -> '>= X', '<= X', '== X', '> X', '< X' or "
+        "'A..B' (see the metric names below)",
+    )
+
+    @field_validator("name")
+    @classmethod
+    def _slug(cls, v: str) -> str:
+        if not SLUG.match(v):
+            raise ValueError(
+                f"the name {v[:40]!r} is not a slug (1-64 letters, digits, '-' or '_', "
+                "starting with a letter or digit, e.g. target-detection)"
+            )
+        return v
+
+    @field_validator("home")
+    @classmethod
+    def _home(cls, v):
+        if v is not None:
+            lat, lon, alt = v
+            if not (-90 <= lat <= 90 and -180 <= lon <= 180 and -1000 <= alt <= 1e5):
+                raise ValueError("home is [lat -90..90 deg, lon -180..180 deg, alt -1000..1e5 m]")
+        return v
+
+
+def _document(schema: dict) -> dict:
+    """Add what pydantic cannot know: metric names and units, vehicle kinds and options."""
+    from refswarm.missions.build import VEHICLE_KINDS, kind_options
+    from refswarm.missions.scoring import CRITERION_SYNTAX, metric_docs
+
+    props = schema["properties"]
+    docs = metric_docs()
+    props["criteria"]["propertyNames"] = {"enum": sorted(docs)}
+    props["criteria"]["properties"] = {
+        name: {"type": "string", "description": f"[{unit}] {text}"}
+        for name, (unit, text) in sorted(docs.items())
+    }
+    props["criteria"]["additionalProperties"] = {"type": "string"}
+    props["criteria"]["description"] += f"; syntax: {CRITERION_SYNTAX}"
+    kinds = sorted(VEHICLE_KINDS)
+    team = schema["$defs"]["TeamSpec"]["properties"]
+    lines = [
+        f"{k}: " + (", ".join(f"{o}={d}" for o, d in sorted(kind_options(k).items())) or "none")
+        for k in kinds
+    ]
+    team["kind"]["enum"] = kinds
+    team["kind"]["description"] = "vehicle kind; options (default values): " + "; ".join(lines)
+    schema["$defs"]["VehicleSpec"]["properties"]["kind"]["anyOf"][0]["enum"] = kinds
+    return schema
 
 
 def json_schema() -> dict:
-    return Mission.model_json_schema(by_alias=True)
+    """The mission files' JSON Schema (draft 2020-12), documented (``refswarm schema``)."""
+    schema = Mission.model_json_schema(by_alias=True)
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    return _document(schema)
 
 
-__all__ = ["Mission", "json_schema"]
+__all__ = [
+    "AnyTrajectory",
+    "Mission",
+    "TRAJECTORY_TYPES",
+    "TrajectorySpec",
+    "json_schema",
+]

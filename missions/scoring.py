@@ -61,25 +61,90 @@ EXTRA_KEYS = (
     "checksum_mismatches",
     "min_separation_t_s",
 )
+#: Unit and meaning of every metric a criterion may name (``refswarm schema`` lists them).
+METRIC_DOCS = {
+    "duration_s": ("s", "simulated duration"),
+    "wall_s": ("s", "wall-clock time of the run"),
+    "realtime_factor": ("1", "simulated seconds per wall-clock second"),
+    "vehicles": ("count", "vehicles in the team"),
+    "vehicles_lost": ("count", "vehicles lost (failures)"),
+    "min_separation_m": ("m", "smallest distance between two live vehicles"),
+    "collisions": ("count", "pairs coming closer than safety_distance_m"),
+    "min_obstacle_clearance_m": ("m", "smallest vehicle-obstacle distance"),
+    "tracking_rms_m": ("m", "RMS of actual position - own reference"),
+    "targets_identified": ("count", "targets reached by their investigators"),
+    "decisions": ("count", "global decisions issued"),
+    "decision_latency_max_s": ("s", "largest send-to-apply delay of a decision"),
+    "replica_divergence_max_m": ("m", "largest distance between a replica and the canonical"),
+    "comm_bytes": ("B", "team traffic sent"),
+    "comm_messages": ("count", "team messages sent"),
+    "baseline_broadcast_bytes": ("B", "what 10 Hz position broadcasting would have sent"),
+    "saturation_violations": ("count", "commands beyond an actuator's limits"),
+    "bandwidth_saving": ("1", "baseline_broadcast_bytes / comm_bytes"),
+    "replicas_bit_identical": ("bool", "every replica equals the canonical bit for bit"),
+    "replica_divergence_transient_max_m": ("m", "divergence while late decisions are replayed"),
+    "tracking_transient_s": ("s", "time a tracked setpoint was > 0.1 m off the canonical"),
+    "tracking_transient_end_s": ("s", "last time a setpoint was > 0.1 m off the canonical"),
+    "decisions_undelivered": ("count", "decisions some live vehicle never applied"),
+    "final_min_separation_m": ("m", "min_separation_m over the final window"),
+    "final_max_desired_offset_m": ("m", "largest reference-desired offset, final window"),
+    "max_reference_speed_mps": ("m/s", "largest reference speed"),
+    "first_detection_s": ("s", "time of the first target detection"),
+    "rejected_forged": ("count", "messages with a bad authentication tag"),
+    "rejected_malformed": ("count", "malformed messages dropped"),
+    "rejected_replayed": ("count", "replayed or stale messages ignored"),
+    "retransmissions": ("count", "decision re-broadcasts"),
+    "acks": ("count", "acknowledgements sent"),
+    "reports": ("count", "local events reported to the decision maker"),
+    "stale_decisions": ("count", "decisions older than the replica history"),
+    "repair_give_ups": ("count", "decisions whose repair was abandoned"),
+    "checksum_mismatches": ("count", "replica checksums that disagreed"),
+    "min_separation_t_s": ("s", "time of min_separation_m"),
+}
+CRITERION_SYNTAX = (
+    "'>= X', '<= X', '== X', '> X', '< X' (X a finite number, true or false) or 'A..B' "
+    "(A <= value <= B)"
+)
 WALL_CLOCK_KEYS = ("wall_s", "realtime_factor")
+#: decisions.json names a replica's answer for what happened to the decision: it arrived
+#: before its stamp ("on time"), after it (the replica rewound and "replayed" it), or after
+#: the replica's history horizon ("too late"; the replica may diverge).
+APPLY_STATUS = {"pending": "on time", "replayed": "replayed", "stale": "too late"}
 BASELINE_RATE_HZ = 10.0
 
 _CRIT = re.compile(r"^\s*(>=|<=|==|>|<)\s*([-+0-9.eE]+|true|false)\s*$")
 _RANGE = re.compile(r"^\s*([-+0-9.eE]+)\s*\.\.\s*([-+0-9.eE]+)\s*$")
 
 
+def metric_docs() -> dict[str, tuple[str, str]]:
+    """(unit, meaning) of every metric name a criterion may use."""
+    return {k: METRIC_DOCS.get(k, ("", "")) for k in METRIC_KEYS + EXTRA_KEYS}
+
+
+def _number(raw: str, text: str) -> float:
+    try:
+        val = float(raw)
+    except ValueError:
+        val = math.nan
+    if not math.isfinite(val):
+        raise ValueError(f"bad criterion {text!r}: {raw!r} is not a finite number")
+    return val
+
+
 def parse_criterion(text: str):
     """``">= 0.5"``, ``"<= 2"``, ``"== 0"``, ``"1.8..2.2"`` -> predicate; ValueError if bad."""
     m = _RANGE.match(text)
     if m:
-        lo, hi = float(m.group(1)), float(m.group(2))
+        lo, hi = _number(m.group(1), text), _number(m.group(2), text)
+        if lo > hi:
+            raise ValueError(f"bad criterion {text!r}: the range is empty ({lo:g} > {hi:g})")
         return lambda v: v is not None and lo <= v <= hi
     m = _CRIT.match(text)
     if not m:
-        raise ValueError(f"bad criterion {text!r} (use '>= X', '<= X', '== X' or 'A..B')")
+        raise ValueError(f"bad criterion {text!r} (use {CRITERION_SYNTAX})")
     op, raw = m.group(1), m.group(2)
     val = {"true": 1.0, "false": 0.0}.get(raw)
-    val = float(raw) if val is None else val
+    val = _number(raw, text) if val is None else val
     ops = {
         ">=": lambda v: v >= val,
         "<=": lambda v: v <= val,
@@ -89,6 +154,22 @@ def parse_criterion(text: str):
     }
     f = ops[op]
     return lambda v: v is not None and bool(f(float(v)))
+
+
+def check_criterion(name: str, text: str) -> str | None:
+    """What is wrong with the criterion ``name: text`` (None if it can be used)."""
+    import difflib
+
+    known = METRIC_KEYS + EXTRA_KEYS
+    if name not in known:
+        close = difflib.get_close_matches(name, known, n=3)
+        hint = f"; did you mean {', '.join(close)}?" if close else " (see `refswarm schema`)"
+        return f"unknown metric {name!r}{hint}"
+    try:
+        parse_criterion(text)
+    except ValueError as exc:
+        return str(exc)
+    return None
 
 
 def canonical(result: RunResult) -> tuple[Replica, list]:
@@ -180,7 +261,8 @@ def compute_metrics(result: RunResult) -> tuple[dict, dict]:
                 first = recs[0]
                 entry["applied"][str(v.id)] = {
                     "received_s": first.received * dt,
-                    "status": first.status,
+                    "applied_s": max(first.received, dec.tick) * dt,
+                    "status": APPLY_STATUS.get(first.status, first.status),
                     "copies": len(recs),
                 }
                 if v.id != dec.issuer:
@@ -280,11 +362,15 @@ def score(result: RunResult) -> tuple[dict, dict]:
 
 
 __all__ = [
+    "CRITERION_SYNTAX",
     "EXTRA_KEYS",
+    "METRIC_DOCS",
     "METRIC_KEYS",
     "WALL_CLOCK_KEYS",
     "canonical",
+    "check_criterion",
     "compute_metrics",
+    "metric_docs",
     "parse_criterion",
     "score",
 ]

@@ -24,11 +24,14 @@ def test_list_names_every_chapter_2_figure_group(capsys):
     assert listed == list(examples())
 
 
-def test_unknown_name_exits_2_with_the_list(capsys):
-    assert main(["reproduce", "no-such-figure"]) == EXIT_BAD_INPUT
+def test_unknown_name_exits_2_with_the_closest_names_in_one_line(capsys):
+    assert main(["reproduce", "ch2-lienard-regulaton"]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err
-    assert "unknown name 'no-such-figure'" in err
-    assert all(name in err for name in CH2_NAMES)
+    assert len(err.strip().splitlines()) == 1
+    assert "unknown name 'ch2-lienard-regulaton'; did you mean ch2-lienard-regulation" in err
+    assert sum(name in err for name in examples()) <= 3  # not the whole list
+    assert main(["reproduce", "no-such-figure"]) == EXIT_BAD_INPUT
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
 
 
 def test_bad_arguments_exit_2_without_traceback():

@@ -52,9 +52,11 @@ def test_vehicle_loss_is_a_decision_and_the_survivors_reform():
 
 
 def test_three_dimensional_team():
-    text = LOSS.replace("duration_s: 45", "duration_s: 20\ndim: 3").replace(
-        "velocity: [1, 0]", "velocity: [1, 0, -0.2]"
-    )
+    text = (
+        LOSS.replace("duration_s: 45", "duration_s: 20\ndim: 3")
+        .replace("velocity: [1, 0]", "velocity: [1, 0, -0.2]")
+        .replace("origin: [0, 0]", "origin: [0, 0, 0]")
+    )  # every vector has dim numbers
     text = text.split("failures:")[0] + "link: {delay_s: 0.5}\n"
     sc, res = _run(text)
     m = sc["metrics"]
