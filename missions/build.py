@@ -806,7 +806,8 @@ def build(
         try:
             mover = make_mover(kind, d, X0[i, :d], X0[i, d:], options)
         except (ValueError, TypeError, ArithmeticError, np.linalg.LinAlgError) as exc:
-            raise b.err(loc + ("options",), str(exc).splitlines()[0]) from None
+            where = loc + ("options",) if v.options else ("team", "options")
+            raise b.err(where, str(exc).splitlines()[0]) from None
         replica = Replica(plan, H)
         replica.investigate_task = investigate_task
         ep = transport.open_endpoint(v.id)
