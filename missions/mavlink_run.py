@@ -76,15 +76,25 @@ def add_run_arguments(run) -> None:
 
 def add_vehicle_arguments(veh) -> None:
     """The per-vehicle MAVLink options of ``refswarm vehicle`` (set by the launcher)."""
-    veh.add_argument("--mavlink", action="store_true")
+    veh.add_argument(
+        "--mavlink", action="store_true", help="be a PX4-SITL-style MAVLink vehicle too"
+    )
     veh.add_argument("--mavlink-bind", type=int, default=0, help="local UDP port (0: any)")
-    veh.add_argument("--mavlink-dest", action="append", default=[], metavar="HOST:PORT")
-    veh.add_argument("--home", default=DEFAULT_HOME)
+    veh.add_argument(
+        "--mavlink-dest", action="append", default=[], metavar="HOST:PORT",
+        help="send MAVLink telemetry there (repeatable)",
+    )  # fmt: skip
+    veh.add_argument("--home", default=DEFAULT_HOME, help="LAT,LON,ALT of the local origin")
     veh.add_argument("--tlog", help="MAVLink traffic log of this vehicle")
     veh.add_argument("--stream-url", help="stream the team reference to this autopilot")
-    veh.add_argument("--stream-rate", type=float, default=50.0)
-    veh.add_argument("--stream-autopilot", default="px4", choices=("px4", "ardupilot"))
-    veh.add_argument("--stream-takeoff-altitude", type=float)
+    veh.add_argument("--stream-rate", type=float, default=50.0, help="setpoints per second")
+    veh.add_argument(
+        "--stream-autopilot", default="px4", choices=("px4", "ardupilot"),
+        help="the autopilot's offboard/guided sequence",
+    )  # fmt: skip
+    veh.add_argument(
+        "--stream-takeoff-altitude", type=float, help="ArduPilot: takeoff height after arming"
+    )
     veh.add_argument("--stream-tlog", help="log of the stream's traffic")
 
 

@@ -16,7 +16,8 @@ from pathlib import Path
 
 import pytest
 from refswarm.missions.cli import main
-from refswarm.missions.loader import MAX_BYTES
+
+MAX_BYTES = 1 << 20  # refswarm.missions.loader.MAX_BYTES
 
 TINY = """\
 name: tiny
@@ -470,14 +471,21 @@ def test_version(capsys):
 
 
 def test_vehicle_help_describes_every_flag(capsys):
+    import re
+
     assert main(["vehicle", "--help"]) == 0
     out = capsys.readouterr().out
-    options = out.split("options:")[1]
-    entries = [ln for ln in options.splitlines() if ln.strip().startswith("-")]
-    assert len(entries) >= 12
-    for ln in entries:  # every flag line carries its description (or it follows on the next)
-        flag = ln.split()[0].rstrip(",")
-        assert len(ln.split("  ")) > 1 or flag == "-h", ln
+    blocks: list[list[str]] = []
+    for ln in out.split("options:")[1].splitlines():
+        if re.match(r"^  -", ln):
+            blocks.append([ln.strip()])
+        elif blocks and ln.startswith("    "):
+            blocks[-1].append(ln.strip())
+    assert len(blocks) >= 12
+    for block in blocks:  # the flag, then its description (same line or the next ones)
+        text = " ".join(block)
+        described = re.split(r"\s{2,}", block[0], maxsplit=1)[1:] or block[1:]
+        assert described, f"no description: {text}"
 
 
 # ---- row 17: REFSWARM_DEBUG keeps the exit code
