@@ -217,20 +217,25 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return EXIT_OK if sc["passed"] else EXIT_FAILED
 
 
+def _fmt(value, spec: str, unit: str = "") -> str:
+    return "n/a" if value is None else f"{value:{spec}}{unit}"
+
+
 def summary_line(sc: dict) -> str:
-    """The one-line result of a run."""
+    """The one-line result of a run (a metric that could not be computed reads n/a)."""
     m = sc["metrics"]
     status = "PASSED" if sc["passed"] else "FAILED"
     sent = f"{m['comm_bytes']} B sent"
     if m["comm_bytes"]:
-        sent += f" vs {m['baseline_broadcast_bytes']} B baseline (x{m['bandwidth_saving']:.0f})"
-    rtf = m.get("realtime_factor")
+        sent += (
+            f" vs {m['baseline_broadcast_bytes']} B baseline "
+            f"(x{_fmt(m.get('bandwidth_saving'), '.0f')})"
+        )
     return (
         f"{sc['mission']} (seed {sc['seed']}): {status}, score {sc['score']:.0f}; "
-        f"min separation {m['min_separation_m']:.3f} m, decisions {m['decisions']}, {sent}, "
-        f"real-time factor {rtf:.1f}"
-        if rtf is not None
-        else f"{sc['mission']} (seed {sc['seed']}): {status}, score {sc['score']:.0f}; {sent}"
+        f"min separation {_fmt(m.get('min_separation_m'), '.3f', ' m')}, "
+        f"decisions {m['decisions']}, {sent}, "
+        f"real-time factor {_fmt(m.get('realtime_factor'), '.1f')}"
     )
 
 
