@@ -247,7 +247,9 @@ def parse(text: str, source: str = "<mission>") -> tuple[Mission, dict]:
         if msg.startswith("Value error, "):
             msg = msg[len("Value error, ") :]
         if err["type"] == "missing" and len(loc) > len(data_loc):
-            data_loc = list(data_loc) + [loc[len(data_loc)]]
+            data_loc = list(data_loc) + [loc[-1]]  # past union member names and tags
+        elif err["type"] == "union_tag_invalid":
+            data_loc = list(data_loc) + ["type"]
         raise MissionError(
             f"{source}:{line_of(lines, data_loc)}: field {field_name(data_loc)}: {msg}{more}"
         ) from None

@@ -378,8 +378,8 @@ class Mission(_M):
     criteria: dict[str, str] = Field(
         default_factory=dict,
         max_length=200,
-        description="pass criteria: metric name -> '>= X', '<= X', '== X', '> X', '< X' or "
-        "'A..B' (see the metric names below)",
+        description="pass criteria: metric name (the properties below, with their units) -> "
+        "a condition on its value",
     )
 
     @field_validator("name")
@@ -415,7 +415,7 @@ def _document(schema: dict) -> dict:
         for name, (unit, text) in sorted(docs.items())
     }
     props["criteria"]["additionalProperties"] = {"type": "string"}
-    props["criteria"]["description"] += f"; syntax: {CRITERION_SYNTAX}"
+    props["criteria"]["description"] += f": {CRITERION_SYNTAX}"
     kinds = sorted(VEHICLE_KINDS)
     team = schema["$defs"]["TeamSpec"]["properties"]
     lines = [
