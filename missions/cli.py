@@ -245,6 +245,11 @@ def _launch_error():
     return LaunchError
 
 
+def progress_info(t: float, t_end: float, wall: float, messages: int) -> str:
+    """The progress bar's fields, the same on both transports."""
+    return f"t={t:6.1f}/{t_end:.0f} s  x{t / max(wall, 1e-9):5.1f} RT  {messages} team messages"
+
+
 def _run_with_progress(path, out, ov, transport="inproc", launch=None):
     from refswarm.missions.rundir import run_mission
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -259,12 +264,10 @@ def _run_with_progress(path, out, ov, transport="inproc", launch=None):
         task = bar.add_task(Path(path).stem, total=1.0, info="")
 
         def progress_zenoh(k, n, wall, info):
-            t = k * dt[0]
             bar.update(
                 task,
                 completed=k / max(n, 1),
-                info=f"t={t:6.1f}/{n * dt[0]:.0f} s  x{t / max(wall, 1e-9):5.1f} RT"
-                f"  {info['published']} team messages",
+                info=progress_info(k * dt[0], n * dt[0], wall, info["published"]),
             )
 
         from refswarm.missions.loader import load
@@ -272,13 +275,12 @@ def _run_with_progress(path, out, ov, transport="inproc", launch=None):
         dt = [load(path)[0].dt_ref]
 
         def progress(scn, k, wall):
-            t = k * scn.plan.dt
-            decisions = len({d.key for v in scn.vehicles for d in v.replica.log})
             bar.update(
                 task,
                 completed=k / scn.n_ticks,
-                info=f"t={t:6.1f}/{scn.n_ticks * scn.plan.dt:.0f} s  x{t / max(wall, 1e-9):5.1f} RT"
-                f"  decisions {decisions}  {scn.transport.stats.bytes} B",
+                info=progress_info(
+                    k * scn.plan.dt, scn.n_ticks * scn.plan.dt, wall, scn.transport.stats.messages
+                ),
             )
 
         hook = progress_zenoh if transport == "zenoh" else progress

@@ -149,3 +149,32 @@ def test_per_link_overrides():
     with pytest.raises(MissionError, match=r"m.yaml:\d+: field link.links\[0\].to\[0\]"):
         m2, l2 = parse(bad, "m.yaml")
         build(m2, l2, "m.yaml")
+
+
+def test_a_silent_mission_reports_0_bytes_without_a_saving_factor(tmp_path, capsys):
+    mission = tmp_path / "tiny.yaml"
+    mission.write_text(GOOD)
+    code = main(["run", str(mission), "--transport", "inproc", "--quiet", "--out", str(tmp_path)])
+    assert code == 0
+    line = capsys.readouterr().out.splitlines()[0]
+    assert ", 0 B sent, real-time factor" in line and "baseline" not in line and "(x" not in line
+
+
+def test_decisions_json_names_on_time_and_replayed_with_apply_times(tmp_path, capsys):
+    text = GOOD.replace(
+        "criteria:",
+        "  - {number: 2, name: spread, actions: [{vehicles: all, beta: 2048, ramp_s: 1}]}\n"
+        "rules:\n  - {at_s: 0.5, task: 2, issuer: 1}\n  - {at_s: 1.0, task: 2, issuer: 2, lead_s: 0.5}\n"
+        "link: {delay_s: 0.3}\ncriteria:",
+    )
+    mission = tmp_path / "tiny.yaml"
+    mission.write_text(text)
+    assert main(
+        ["run", str(mission), "--transport", "inproc", "--quiet", "--out", str(tmp_path)]
+    ) in (0, 1)
+    log = json.loads((tmp_path / "decisions.json").read_text())["decisions"]
+    by_issuer = {d["issuer"]: d for d in log}
+    late = by_issuer[1]["applied"]["2"]  # stamped 0.5 s, arrives 0.3 s later: replayed
+    assert late["status"] == "replayed" and late["applied_s"] == late["received_s"] > 0.5
+    early = by_issuer[2]["applied"]["1"]  # stamped 0.5 s ahead of a 0.3 s delay: on time
+    assert early["status"] == "on time" and early["applied_s"] == 1.5 > early["received_s"]
