@@ -34,6 +34,31 @@ def panel_bounds(ticks: np.ndarray, stamps: list[int], n_ticks: int) -> list[tup
     return out or [(0, len(ticks) - 1)]
 
 
+def legend_handles(
+    plt, delayed: bool, ideal: bool, obstacles: bool, targets: bool, observer: int
+) -> list:
+    """One legend entry per kind of line and marker in the figure."""
+    L = plt.Line2D
+    handles = [
+        L([], [], color="tab:blue", label="reference trajectories"),
+        L([], [], marker="x", color="tab:blue", ls="", label="start (reference)"),
+        L([], [], marker="o", color="red", ls="", ms=4, label="reference positions (panel end)"),
+        L([], [], color="green", lw=0.8, label="desired trajectory"),
+        L([], [], marker="o", color="green", ls="", ms=4, label="desired position"),
+    ]
+    if delayed:
+        handles.append(L([], [], color="tab:orange", ls="--", label=f"as simulated by {observer}"))
+    if not ideal:
+        handles.append(L([], [], color="0.45", lw=0.6, label="actual (vehicle)"))
+    if obstacles:
+        handles.append(L([], [], marker="o", color="black", ls="", label="obstacles"))
+    if targets:
+        handles.append(L([], [], marker="o", color="red", ls="", mfc="none", ms=7, label="target"))
+        handles.append(L([], [], color="red", ls=":", lw=0.6, label="detection radius"))
+    handles.append(L([], [], ls="", label="x north points up, y east right (NED)"))
+    return handles
+
+
 def plot_run(result: RunResult, path: Path, decisions: list[dict]) -> Path:
     """Write ``path`` (PNG) for a finished run."""
     plt = figure()
@@ -113,30 +138,21 @@ def plot_run(result: RunResult, path: Path, decisions: list[dict]) -> Path:
         ax.set_xlim(lo[1], hi[1])
         ax.set_ylim(lo[0], hi[0])
         ax.set_aspect("equal", adjustable="box")
-        ax.set_xlabel("y (m)")
-        ax.set_ylabel("x (m)")
+        ax.set_xlabel("y (m), east")
+        ax.set_ylabel("x (m), north: up (NED)")
         ax.set_title(f"t = {ticks[i0] * dt:.1f}-{ticks[i1] * dt:.1f} s", fontsize=9)
         ax.grid(True, lw=0.3)
-    handles = [
-        plt.Line2D([], [], color="tab:blue", label="reference trajectories"),
-        plt.Line2D([], [], color="green", label="desired"),
-        plt.Line2D([], [], marker="o", color="red", ls="", label="reference positions"),
-    ]
-    if delayed:
-        handles.append(
-            plt.Line2D([], [], color="tab:orange", ls="--", label=f"as simulated by {scn.observer}")
-        )
-    if not ideal:
-        handles.append(plt.Line2D([], [], color="0.45", lw=0.6, label="actual (vehicle)"))
-    if scn.plan.obstacles.shape[0]:
-        handles.append(plt.Line2D([], [], marker="o", color="black", ls="", label="obstacles"))
-    ncol = len(handles) if len(panels) > 2 else 3
+    handles = legend_handles(
+        plt, delayed, ideal, scn.plan.obstacles.shape[0] > 0, bool(scn.targets), scn.observer
+    )
+    ncol = min(len(handles), 6 if len(panels) > 2 else 4)
+    rows = -(-len(handles) // ncol)
     fig.legend(handles=handles, loc="lower center", ncol=ncol, fontsize=8, frameon=False)
     fig.suptitle(f"{scn.mission.name} (seed {scn.seed})", fontsize=11)
-    fig.tight_layout(rect=(0, 0.09 if ncol < len(handles) else 0.05, 1, 0.96))
+    fig.tight_layout(rect=(0, 0.03 + 0.035 * rows, 1, 0.96))
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 
 
-__all__ = ["panel_bounds", "plot_run"]
+__all__ = ["legend_handles", "panel_bounds", "plot_run"]

@@ -178,3 +178,13 @@ def test_decisions_json_names_on_time_and_replayed_with_apply_times(tmp_path, ca
     assert late["status"] == "replayed" and late["applied_s"] == late["received_s"] > 0.5
     early = by_issuer[2]["applied"]["1"]  # stamped 0.5 s ahead of a 0.3 s delay: on time
     assert early["status"] == "on time" and early["applied_s"] == 1.5 > early["received_s"]
+
+
+def test_figure_legend_names_every_marker_and_the_axes():
+    from refswarm.missions.plots import legend_handles
+    from refswarm.missions.reproduce.output import figure
+
+    labels = [h.get_label() for h in legend_handles(figure(), True, False, True, True, 1)]
+    for name in ("start", "target", "detection radius", "desired position", "obstacles"):
+        assert any(name in label for label in labels), name
+    assert "x north points up, y east right (NED)" in labels
