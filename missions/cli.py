@@ -669,6 +669,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: How a vehicle process reports the mission's failure (read back by the launcher's rundir).
+FAILURE_PREFIX = "refswarm vehicle: mission failure: "
+
+
+def _vehicle_failure():
+    from refswarm.missions.build import VehicleFailure
+
+    return VehicleFailure
+
+
 def _debug() -> bool:
     return os.environ.get("REFSWARM_DEBUG", "") not in ("", "0")
 
@@ -697,6 +707,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("refswarm: interrupted", file=sys.stderr)
         return 130
+    except _vehicle_failure() as exc:  # a vehicle process: the launcher reads this line
+        print(f"{FAILURE_PREFIX}{exc}", file=sys.stderr)
+        if _debug():
+            traceback.print_exc()
+        return EXIT_FAILED
     except Exception as exc:  # noqa: BLE001 - the command line must not show a traceback
         reason = str(exc).splitlines()[0][:300] if str(exc) else ""
         print(f"refswarm: internal error: {type(exc).__name__}: {reason}", file=sys.stderr)

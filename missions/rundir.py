@@ -135,6 +135,30 @@ def failure_score(name: str, seed: int, exc: VehicleFailure) -> dict:
     }
 
 
+def process_failure(log_dir: Path, crashed, dt: float) -> VehicleFailure | None:
+    """The earliest mission failure that a crashed vehicle process logged (None if none did:
+    a process that was killed or lost its link is a lost vehicle, not a failed mission)."""
+    import re
+
+    from refswarm.missions.cli import FAILURE_PREFIX
+
+    pattern = re.compile(
+        re.escape(FAILURE_PREFIX) + r"vehicle (\d+) failed at t = ([0-9.e+-]+) s: (.*)$"
+    )
+    found = []
+    for vid in crashed:
+        try:
+            lines = (Path(log_dir) / f"vehicle-{vid}.log").read_text(errors="replace").splitlines()
+        except OSError:
+            continue
+        for line in lines:
+            m = pattern.match(line)
+            if m:
+                t_s = float(m.group(2))
+                found.append(VehicleFailure(int(m.group(1)), round(t_s / dt), t_s, m.group(3)))
+    return min(found, key=lambda f: (f.t_s, f.vehicle)) if found else None
+
+
 def write_failure(out_dir: Path, sc: dict, text: str, ov: Overrides) -> None:
     write_metrics(out_dir / "score.json", sc)
     (out_dir / "mission.yaml").write_text(text)
@@ -170,6 +194,12 @@ def run_mission(
         if opts.log_dir is None:
             opts.log_dir = out_dir / "logs"
         result, figures = run_processes(mission_path, ov, opts, progress=progress)
+        failure = process_failure(opts.log_dir, figures.get("vehicles_crashed", ()), mission.dt_ref)
+        if failure is not None:
+            sc = failure_score(mission.name, result.scenario.seed, failure)
+            sc["transport"] = figures
+            write_failure(out_dir, sc, text, ov)
+            return sc, out_dir, result
     elif transport == "inproc":
         scn = build(mission, lines, str(mission_path), ov)
         hook = None if progress is None else (lambda k, wall: progress(scn, k, wall))

@@ -567,6 +567,23 @@ def test_check_prints_the_spacing_and_warns_about_a_long_sweep(capsys, tmp_path)
     )
 
 
+def test_runtime_failure_in_vehicle_processes_exits_1_with_the_reason(capsys, tmp_path):
+    """Over Zenoh, one process per vehicle: the failing process's reason reaches score.json."""
+    text = _mutate("team:\n  kind: ideal", "team:\n  kind: pointmass\n  options: {gamma: 1.0e9}")
+    text = text.replace("    - {id: 3, position: [2, 0]}\n    - {id: 4, position: [2, 2]}\n", "")
+    p = _write(tmp_path, text.replace("duration_s: 2", "duration_s: 0.5"))  # two processes
+    out = tmp_path / "run"
+    code, err = _cli(capsys, "run", str(p), "--transport", "zenoh", "--quiet", "--out", str(out))
+    assert code == 1, err
+    sc = json.loads((out / "score.json").read_text())
+    f = sc["failure"]
+    assert sc["passed"] is False and f["reason"].startswith("ThetaRSingular: Theta_r is singular")
+    assert f["vehicle"] in sc["transport"]["vehicles_crashed"] and f["tick"] == round(
+        f["t_s"] / 0.01
+    )
+    assert _one_line(err).startswith(f"tiny (seed 0): FAILED at t = {f['t_s']:g} s: vehicle ")
+
+
 def test_a_diverging_state_stops_the_run_with_the_vehicle_named(monkeypatch):
     import numpy as np
     from refswarm.missions.build import VehicleFailure, build
