@@ -54,6 +54,11 @@ class OverrideError(MissionError):
     """A command-line override that does not fit the mission (message starts with the flag)."""
 
 
+#: How a vehicle process reports the mission's failure on stderr (its log, which the launcher's
+#: run directory code reads back: the process may be stopped right after it).
+FAILURE_PREFIX = "refswarm vehicle: mission failure: "
+
+
 class VehicleFailure(RuntimeError):
     """A vehicle's simulation failed at run time (a singular controller design, a diverging
     plant): a property of the mission, reported in score.json with exit code 1."""
@@ -61,6 +66,14 @@ class VehicleFailure(RuntimeError):
     def __init__(self, vehicle: int, tick: int, t_s: float, reason: str) -> None:
         super().__init__(f"vehicle {vehicle} failed at t = {t_s:g} s: {reason}")
         self.vehicle, self.tick, self.t_s, self.reason = vehicle, tick, t_s, reason
+        self.announced = False
+
+    def announce(self) -> None:
+        """Write the one-line report to stderr now (a vehicle process)."""
+        import sys
+
+        print(f"{FAILURE_PREFIX}{self}", file=sys.stderr, flush=True)
+        self.announced = True
 
 
 def kind_options(kind: str) -> dict:
@@ -415,9 +428,10 @@ def _check_start(b: _Builder, X0: np.ndarray, ids, obstacles: np.ndarray, random
                     )
 
 
-def guard(vehicle: Vehicle, dt: float) -> Vehicle:
+def guard(vehicle: Vehicle, dt: float, announce: bool = False) -> Vehicle:
     """Make ``vehicle.tick`` raise :class:`VehicleFailure` (which vehicle, when, why) when its
-    simulation fails or its state stops being finite (a diverging plant)."""
+    simulation fails or its state stops being finite (a diverging plant); ``announce``: also
+    report it on stderr at once (:meth:`VehicleFailure.announce`)."""
     step = vehicle.tick
     limit = 1e9  # m: far outside any mission (coordinates are at most 1e6 m)
 
@@ -429,15 +443,21 @@ def guard(vehicle: Vehicle, dt: float) -> Vehicle:
             reason = str(exc).splitlines()[0] if str(exc) else ""
             if len(reason) > 160:
                 reason = reason[:157] + "..."
-            raise VehicleFailure(vehicle.id, k, k * dt, f"{type(exc).__name__}: {reason}") from exc
+            failure = VehicleFailure(vehicle.id, k, k * dt, f"{type(exc).__name__}: {reason}")
+            if announce:
+                failure.announce()
+            raise failure from exc
         total = float(np.sum(np.abs(p)))
         if not total < limit:  # also NaN
-            raise VehicleFailure(
+            failure = VehicleFailure(
                 vehicle.id,
                 k,
                 (k + 1) * dt,
                 f"its state diverged (position {np.array2string(p, precision=3)})",
             )
+            if announce:
+                failure.announce()
+            raise failure
 
     vehicle.tick = tick
     return vehicle
@@ -842,6 +862,7 @@ def build(
                     ignore_stamps=m.ablation_ignore_stamps,
                 ),
                 dt,
+                announce=only is not None,  # a vehicle process
             )
         )
     observer = m.observer or master
@@ -868,6 +889,7 @@ def build(
 
 
 __all__ = [
+    "FAILURE_PREFIX",
     "MAX_TICKS",
     "advice",
     "compute_estimate_s",

@@ -669,10 +669,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-#: How a vehicle process reports the mission's failure (read back by the launcher's rundir).
-FAILURE_PREFIX = "refswarm vehicle: mission failure: "
-
-
 def _vehicle_failure():
     from refswarm.missions.build import VehicleFailure
 
@@ -708,7 +704,8 @@ def main(argv: list[str] | None = None) -> int:
         print("refswarm: interrupted", file=sys.stderr)
         return 130
     except _vehicle_failure() as exc:  # a vehicle process: the launcher reads this line
-        print(f"{FAILURE_PREFIX}{exc}", file=sys.stderr)
+        if not exc.announced:
+            exc.announce()
         if _debug():
             traceback.print_exc()
         return EXIT_FAILED

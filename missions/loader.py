@@ -26,9 +26,10 @@ MAX_BYTES = 1 << 20
 #: Deepest nesting of lists and mappings (a mission needs 7).
 MAX_DEPTH = 24
 #: Longest list or mapping (the schema's own limits, e.g. 1000 obstacles, are tighter).
-MAX_ITEMS = 10_000
-#: Most values (scalars, lists, mappings) in one file.
-MAX_NODES = 200_000
+MAX_ITEMS = 2_000
+#: Most values (scalars, lists, mappings) in one file (a 255-vehicle mission with 1000
+#: obstacles and 1000 waypoints holds about 10 000).
+MAX_NODES = 20_000
 
 _BOMS = (
     (b"\xff\xfe\x00\x00", "UTF-32"),
@@ -38,6 +39,10 @@ _BOMS = (
 )
 _STD_TAGS = (None, "!", "tag:yaml.org,2002:seq", "tag:yaml.org,2002:map")
 _Loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+_PLAIN = {
+    f"tag:yaml.org,2002:{name}": yaml.SafeLoader.yaml_constructors[f"tag:yaml.org,2002:{name}"]
+    for name in ("int", "float", "str", "bool", "null")
+}
 
 
 class MissionError(ValueError):
@@ -101,6 +106,9 @@ class _Reader:
             tag = self.constructor.resolve(yaml.ScalarNode, ev.value, ev.implicit)
         node = yaml.ScalarNode(tag, ev.value, ev.start_mark, ev.end_mark, style=ev.style)
         try:
+            plain = _PLAIN.get(tag)
+            if plain is not None:  # the common tags, without construct_object's bookkeeping
+                return plain(self.constructor, node)
             return self.constructor.construct_object(node, deep=True)
         except yaml.YAMLError as exc:
             problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]

@@ -14,7 +14,13 @@ from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
-from refswarm.missions.build import Overrides, VehicleFailure, build, validate
+from refswarm.missions.build import (
+    FAILURE_PREFIX,
+    Overrides,
+    VehicleFailure,
+    build,
+    validate,
+)
 from refswarm.missions.loader import load
 from refswarm.missions.plots import plot_run
 from refswarm.missions.reproduce.output import write_metrics
@@ -139,8 +145,6 @@ def process_failure(log_dir: Path, crashed, dt: float) -> VehicleFailure | None:
     """The earliest mission failure that a crashed vehicle process logged (None if none did:
     a process that was killed or lost its link is a lost vehicle, not a failed mission)."""
     import re
-
-    from refswarm.missions.cli import FAILURE_PREFIX
 
     pattern = re.compile(
         re.escape(FAILURE_PREFIX) + r"vehicle (\d+) failed at t = ([0-9.e+-]+) s: (.*)$"

@@ -132,7 +132,15 @@ def test_too_many_obstacles_within_the_size_limit(capsys, tmp_path):
 def test_a_list_longer_than_the_reader_limit_stops_the_reading(capsys, tmp_path):
     many = "obstacles: [" + ",".join(["0"] * 20_000) + "]"
     check, _ = _both(capsys, tmp_path, TINY.replace("obstacles: [[10, 10]]", many))
-    assert ":10: field obstacles: more than 10000 items" in check
+    assert ":10: field obstacles: more than 2000 items" in check
+
+
+def test_too_many_values_in_all_stop_the_reading(capsys, tmp_path):
+    points = "[" + "[0, 0]," * 1999 + "[1, 1]]"
+    many = "".join(f"  w{j}: {{type: waypoints, speed: 1, points: {points}}}\n" for j in range(9))
+    text = TINY.replace("trajectories:\n", "trajectories:\n" + many)
+    check, _ = _both(capsys, tmp_path, text)
+    assert "more than 20000 values in the file" in check
 
 
 # ---- row 2: encodings
