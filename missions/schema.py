@@ -430,8 +430,17 @@ def _document(schema: dict) -> dict:
 
 def json_schema() -> dict:
     """The mission files' JSON Schema (draft 2020-12), documented (``refswarm schema``)."""
+    from refswarm.missions import loader
+
     schema = Mission.model_json_schema(by_alias=True)
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["description"] = (
+        "A refswarm mission file (YAML). The file: at most "
+        f"{loader.MAX_BYTES // 1024} KiB of UTF-8, one document, no aliases or tags, nesting "
+        f"at most {loader.MAX_DEPTH} levels, lists of at most {loader.MAX_ITEMS} items, "
+        f"{loader.MAX_NODES} values in all, no duplicate keys. Every number is finite and "
+        "within the stated range; every vector has `dim` numbers."
+    )
     return _document(schema)
 
 

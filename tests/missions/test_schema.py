@@ -30,6 +30,11 @@ def test_schema_is_valid_against_the_meta_schema(schema):
     jsonschema.Draft202012Validator.check_schema(schema)
 
 
+def test_schema_states_the_file_limits(schema):
+    assert "at most 1024 KiB of UTF-8" in schema["description"]
+    assert "no aliases" in schema["description"] and "finite" in schema["description"]
+
+
 def test_every_bundled_mission_validates_against_the_schema(schema):
     validator = jsonschema.Draft202012Validator(schema)
     for p in bundled():
