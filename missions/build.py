@@ -303,23 +303,25 @@ def validate(mission: Mission, lines: dict, source: str, ov: Overrides | None = 
     ):
         if val is not None and not (math.isfinite(val) and lo <= val <= hi):
             raise OverrideError(f"{flag} {val}: must be a number in [{lo:g}, {hi:g}]")
-    # time
+    # time: the file is consistent on its own, and with the --duration override
     dt = m.dt_ref
+    if m.duration_s < dt:
+        raise b.err(("dt_ref",), f"dt_ref {dt:g} s is longer than duration_s ({m.duration_s:g} s)")
+    if m.duration_s / dt > MAX_TICKS:
+        raise b.err(
+            ("duration_s",),
+            f"duration_s {m.duration_s:g} s / dt_ref {dt:g} s is more than {MAX_TICKS} steps",
+        )
     if ov.duration_s is not None:
         if ov.duration_s < dt:
             raise OverrideError(
                 f"--duration {ov.duration_s:g}: shorter than one reference step "
                 f"(dt_ref = {dt:g} s in {source})"
             )
-    elif m.duration_s < dt:
-        raise b.err(("dt_ref",), f"dt_ref {dt:g} s is longer than duration_s ({m.duration_s:g} s)")
-    duration = m.duration_s if ov.duration_s is None else ov.duration_s
-    if duration / dt > MAX_TICKS:
-        where = "--duration" if ov.duration_s is not None else "duration_s"
-        raise b.err(
-            ("duration_s",) if where == "duration_s" else ("dt_ref",),
-            f"{where} {duration:g} s / dt_ref {dt:g} s is more than {MAX_TICKS} steps",
-        )
+        if ov.duration_s / dt > MAX_TICKS:
+            raise OverrideError(
+                f"--duration {ov.duration_s:g}: more than {MAX_TICKS} steps of dt_ref {dt:g} s"
+            )
     # vectors of the mission's dimension
     for loc, vec in _vectors(m, ()):
         if len(vec) != m.dim:

@@ -212,6 +212,13 @@ def test_time_step_and_duration_in_range_and_consistent(capsys, tmp_path, old, n
     assert expect in check and expect in run
 
 
+def test_an_inconsistent_file_stays_invalid_with_a_duration_flag(capsys, tmp_path):
+    text = _mutate("duration_s: 2", "duration_s: 0.5\ndt_ref: 0.8")
+    check, run = _both(capsys, tmp_path, text, "--duration", "1")
+    assert ":3: field dt_ref: dt_ref 0.8 s is longer than duration_s (0.5 s)" in check
+    assert run == check
+
+
 @pytest.mark.parametrize(
     "value,expect",
     [
