@@ -14,9 +14,14 @@ from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
 
-import yaml
-from refswarm.missions.build import Overrides, build
-from refswarm.missions.loader import MissionOrigin, load, parse
+from refswarm.missions.build import (
+    FAILURE_PREFIX,
+    Overrides,
+    VehicleFailure,
+    build,
+    validate,
+)
+from refswarm.missions.loader import MissionOrigin, dump_yaml, load, parse
 from refswarm.missions.plots import plot_run
 from refswarm.missions.reproduce.output import write_metrics
 from refswarm.missions.runner import RunResult, run
@@ -25,6 +30,45 @@ from refswarm.missions.scoring import score
 from refswarm.missions.telemetry import write_telemetry
 
 LIBRARY = Path(__file__).parent / "library"
+RUNS = Path("runs")
+PROBE = ".refswarm-write-probe"
+
+
+class OutputError(ValueError):
+    """The output directory cannot be used (reported before the simulation starts)."""
+
+
+def run_dir(name: str, seed: int, out: str | Path | None = None) -> Path:
+    """``out``, or ``runs/<name>-s<seed>/``, which never leaves ``runs/`` (the name is a slug;
+    this is checked again here, since the run directory is written to)."""
+    if out:
+        return Path(out)
+    path = RUNS / f"{name}-s{seed}"
+    if path.parent != RUNS or not path.resolve().is_relative_to(RUNS.resolve()):
+        raise OutputError(f"mission name {name!r} would leave {RUNS}/")
+    return path
+
+
+def prepare_output(out_dir: Path) -> Path:
+    """Create ``out_dir`` and write (then remove) a probe file in it: an unusable ``--out``
+    fails here, before the simulation, not after it."""
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise OutputError(f"--out {out_dir}: exists and is not a directory") from None
+    except NotADirectoryError:
+        raise OutputError(f"--out {out_dir}: a parent of it is a file, not a directory") from None
+    except OSError as exc:
+        raise OutputError(f"--out {out_dir}: cannot create it ({exc.strerror})") from None
+    if not out_dir.is_dir():
+        raise OutputError(f"--out {out_dir}: not a directory")
+    probe = out_dir / PROBE
+    try:
+        probe.write_bytes(b"refswarm")
+        probe.unlink()
+    except OSError as exc:
+        raise OutputError(f"--out {out_dir}: cannot write in it ({exc.strerror})") from None
+    return out_dir
 
 
 def resolve(name_or_path: str) -> Path:
@@ -54,6 +98,52 @@ def write_run(
         plot_run(result, out_dir / "figure.png", log["decisions"])
 
 
+def failure_score(name: str, seed: int, exc: VehicleFailure) -> dict:
+    """score.json of a run that a vehicle's failure stopped (exit code 1)."""
+    return {
+        "mission": name,
+        "seed": seed,
+        "passed": False,
+        "score": 0.0,
+        "criteria": {},
+        "metrics": {},
+        "failure": {
+            "vehicle": exc.vehicle,
+            "tick": exc.tick,
+            "t_s": exc.t_s,
+            "reason": exc.reason,
+        },
+    }
+
+
+def process_failure(log_dir: Path, crashed, dt: float) -> VehicleFailure | None:
+    """The earliest mission failure that a crashed vehicle process logged (None if none did:
+    a process that was killed or lost its link is a lost vehicle, not a failed mission)."""
+    import re
+
+    pattern = re.compile(
+        re.escape(FAILURE_PREFIX) + r"vehicle (\d+) failed at t = ([0-9.e+-]+) s: (.*)$"
+    )
+    found = []
+    for vid in crashed:
+        try:
+            lines = (Path(log_dir) / f"vehicle-{vid}.log").read_text(errors="replace").splitlines()
+        except OSError:
+            continue
+        for line in lines:
+            m = pattern.match(line)
+            if m:
+                t_s = float(m.group(2))
+                found.append(VehicleFailure(int(m.group(1)), round(t_s / dt), t_s, m.group(3)))
+    return min(found, key=lambda f: (f.t_s, f.vehicle)) if found else None
+
+
+def write_failure(out_dir: Path, sc: dict, text: str, ov: Overrides) -> None:
+    write_metrics(out_dir / "score.json", sc)
+    (out_dir / "mission.yaml").write_text(text)
+    (out_dir / "overrides.json").write_text(json.dumps(asdict(ov), indent=2) + "\n")
+
+
 def simulate(
     mission: Mission,
     overrides: Overrides | None = None,
@@ -75,6 +165,7 @@ def simulate(
     """
     ov = overrides or Overrides()
     origin = origin_of(mission)
+    validate(mission, origin.lines, origin.source, ov)
     if transport == "zenoh":
         from refswarm.missions.launcher import LaunchOptions, run_processes
 
@@ -96,6 +187,12 @@ def simulate(
                 progress(_info(k * dt, n * dt, wall, info.get("published", 0)))
 
         result, figures = run_processes(path, ov, opts, progress=hook)
+        crashed = figures.get("vehicles_crashed", ())
+        failure = process_failure(opts.log_dir, crashed, mission.dt_ref) if crashed else None
+        if failure is not None:
+            sc = failure_score(mission.name, result.scenario.seed, failure)
+            sc["transport"] = figures
+            return sc, {"decisions": []}, result
     elif transport == "inproc":
         scn = build(mission, origin.lines, origin.source, ov)
         hook = None
@@ -105,7 +202,10 @@ def simulate(
             def hook(k, wall):
                 progress(_info(k * dt, n * dt, wall, scn.transport.stats.messages))
 
-        result = run(scn, progress=hook)
+        try:
+            result = run(scn, progress=hook)
+        except VehicleFailure as exc:
+            return failure_score(mission.name, scn.seed, exc), {"decisions": []}, None
         figures = None
     else:
         raise ValueError(f"unknown transport {transport!r} (inproc or zenoh)")
@@ -147,7 +247,7 @@ def origin_of(mission: Mission) -> MissionOrigin:
     """The file, text and line map a mission was loaded from (a re-serialisation if none)."""
     origin = getattr(mission, "_origin", None)
     if origin is None:
-        text = yaml.safe_dump(mission.model_dump(mode="json", by_alias=True), sort_keys=False)
+        text = dump_yaml(mission.model_dump(mode="json", by_alias=True, exclude_unset=True))
         origin = parse(text, "<mission>")[0]._origin
         mission._origin = origin
     return origin
@@ -169,28 +269,36 @@ def run_mission(
     """
     ov = overrides or Overrides()
     mission, _, _ = load(mission_path)
-    out_dir = Path(out) if out else default_out(mission, ov)
+    seed = mission.seed if ov.seed is None else ov.seed
+    out_dir = prepare_output(run_dir(mission.name, seed, out))
     sc, log, result = simulate(mission, ov, progress, transport, launch, work_dir=out_dir)
-    if sc.get("interrupted"):
-        plot = False  # exit promptly: the telemetry is written, the figure can wait
-    write_run(out_dir, sc, log, origin_of(mission).text, ov, result, plot)
+    save_run(out_dir, sc, log, origin_of(mission).text, ov, result, plot)
     return sc, out_dir, result
 
 
-def default_out(mission: Mission, ov: Overrides) -> Path:
-    """``runs/<mission>-s<seed>``."""
-    seed = mission.seed if ov.seed is None else ov.seed
-    return Path("runs") / f"{mission.name}-s{seed}"
+def save_run(
+    out_dir: Path, sc: dict, log: dict, text: str, ov: Overrides, result, plot: bool = True
+) -> None:
+    """The run directory of a finished, interrupted or failed run."""
+    if sc.get("failure"):
+        write_failure(out_dir, sc, text, ov)
+    else:  # an interrupted run exits promptly: the telemetry is written, the figure can wait
+        write_run(out_dir, sc, log, text, ov, result, plot and not sc.get("interrupted"))
 
 
 __all__ = [
     "LIBRARY",
+    "OutputError",
     "bundled",
-    "default_out",
+    "failure_score",
     "origin_of",
+    "prepare_output",
     "resolve",
+    "run_dir",
     "run_mission",
+    "save_run",
     "simulate",
+    "write_failure",
     "write_run",
     "write_telemetry",
 ]

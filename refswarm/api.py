@@ -56,8 +56,10 @@ def load_mission(mission: str | os.PathLike[str] | Mapping[str, Any] | Mission) 
     if isinstance(mission, Mapping):
         import yaml
 
+        from refswarm.missions.loader import dump_yaml
+
         try:
-            text = yaml.safe_dump(dict(mission), sort_keys=False)
+            text = dump_yaml(dict(mission))
         except yaml.YAMLError as exc:
             raise MissionError(f"<dict>:1: a value YAML cannot write: {exc}") from None
         return parse(text, "<dict>")[0]
@@ -121,6 +123,8 @@ class RunResult:
         if self._telemetry is None:
             from refswarm.missions.telemetry import telemetry_arrays
 
+            if self._run is None:
+                raise RuntimeError(f"the run stopped with no telemetry: {self.score['failure']}")
             self._telemetry = telemetry_arrays(self._run)
         return self._telemetry
 
@@ -136,18 +140,19 @@ class RunResult:
         """The run's plot (Figures 10.3-10.6 style) as a matplotlib Figure, not saved."""
         from refswarm.missions.plots import run_figure
 
+        if self._run is None:
+            raise RuntimeError(f"the run stopped with no telemetry: {self.score['failure']}")
         return run_figure(self._run, self.decisions)
 
     def save(self, directory: str | os.PathLike[str], *, plot: bool = True) -> Path:
         """Write the run directory (``score.json``, ``telemetry.csv``, ``decisions.json``,
         ``figure.png`` unless ``plot=False``, ``mission.yaml``, ``overrides.json``)."""
-        from refswarm.missions.rundir import origin_of, write_run
+        from refswarm.missions.rundir import origin_of, prepare_output, save_run
 
-        out = Path(directory)
+        out = prepare_output(Path(directory))
         text = origin_of(self.mission).text
-        write_run(
-            out, self.score, {"decisions": self.decisions}, text, self.overrides, self._run, plot
-        )
+        log = {"decisions": self.decisions}
+        save_run(out, self.score, log, text, self.overrides, self._run, plot)
         self.out = out
         return out
 
@@ -228,17 +233,20 @@ def run_mission(
     ------
     MissionError
         A mission that cannot be used (file, line and field in the message).
+        (:class:`refswarm.missions.build.OverrideError`, a MissionError, for an override that
+        does not fit the mission, for example a ``duration`` shorter than one step).
     ValueError
-        An override out of range, or an unknown transport.
+        An override out of range, an unknown transport, or an ``out`` that cannot be written
+        (checked before the simulation starts).
     """
     from refswarm.missions.progress import progress_bar
-    from refswarm.missions.rundir import simulate
+    from refswarm.missions.rundir import prepare_output, simulate
 
     if transport not in ("inproc", "zenoh"):
         raise ValueError(f"transport must be 'inproc' or 'zenoh', not {transport!r}")
     ov = _check_overrides(seed, delay, jitter, loss, duration)
     m = load_mission(mission)
-    out_dir = None if out is None else Path(out)
+    out_dir = None if out is None else prepare_output(Path(out))
     with tempfile.TemporaryDirectory(prefix="refswarm-") as tmp:
         work = out_dir if out_dir is not None else Path(tmp)
         if progress is True:
@@ -249,7 +257,7 @@ def run_mission(
             sc, log, run = simulate(m, ov, hook, transport, launch, work_dir=work)
     res = RunResult(score=sc, decisions=log["decisions"], mission=m, overrides=ov, _run=run)
     if out_dir is not None:
-        res.save(out_dir, plot=not sc.get("interrupted"))
+        res.save(out_dir)
     return res
 
 
