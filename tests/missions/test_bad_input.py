@@ -512,7 +512,7 @@ def test_debug_keeps_the_exit_code_and_adds_the_traceback(capsys, tmp_path, monk
     def broken(*a, **k):
         raise KeyError("a bug")
 
-    monkeypatch.setattr(rundir, "run_mission", broken)
+    monkeypatch.setattr(rundir, "simulate", broken)
     p = str(_write(tmp_path, TINY))
     code, err = _cli(capsys, "run", p, "--transport", "inproc", "--quiet")
     assert code == 3 and _one_line(err) == "refswarm: internal error: KeyError: 'a bug'"
