@@ -49,6 +49,40 @@ AUV_DEFAULTS = dict(
 )
 
 
+#: round-off allowed on the law's own command at the reshaped input, relative to tau_max
+TAU_TOL = 1e-9
+
+
+class _ObservedLaw:
+    """The 6.4 law with its own command observed before the clamp (spec §9.6).
+
+    When the clip acts, the law is evaluated again at the reshaped reference input ``r_s`` it
+    returned: the exact inverse makes that command the clipped one, so its excess over
+    ``tau_max`` is round-off.  ``excess`` keeps the largest excess since it was reset.
+    """
+
+    def __init__(self, law: IndirectAdaptive, tau_max: tuple[float, float]) -> None:
+        self.law = law
+        self.ref = law.ref
+        self.n_states = law.n_states
+        self.tau_max = tau_max
+        self.excess = 0.0
+
+    def initial_state(self) -> np.ndarray:
+        return self.law.initial_state()
+
+    def control(self, t, x, xr, rs_d, xc, log=False):
+        res = self.law.control(t, x, xr, rs_d, xc, log)
+        tau1, tau2, rs1, rs2 = res[:4]
+        if abs(tau1) >= self.tau_max[0] or abs(tau2) >= self.tau_max[1]:  # the clip acted
+            own = self.law.control(t, x, xr, (rs1, rs2), xc, True)[5]
+            tau1, tau2 = own["tau1_star"], own["tau2_star"]
+        e = max(abs(tau1) / self.tau_max[0], abs(tau2) / self.tau_max[1]) - 1.0
+        if e > self.excess:
+            self.excess = e
+        return res
+
+
 class AuvMover:
     """One SQUID-2 vehicle and its 6.4 controller; ``step`` advances one reference tick."""
 
@@ -77,7 +111,7 @@ class AuvMover:
         speed = float(np.hypot(*v0))
         psi0 = math.atan2(v0[1], v0[0]) if speed > 1e-9 else 0.0
         cg = p0 - a * np.array([math.cos(psi0), math.sin(psi0)])
-        ctl = IndirectAdaptive(gains, nu0=(speed, 0.0, 0.0))
+        ctl = _ObservedLaw(IndirectAdaptive(gains, nu0=(speed, 0.0, 0.0)), gains.tau_max)
         self._held = (float(p0[0]), float(p0[1]), float(v0[0]), float(v0[1]), 0.0, 0.0)
         self.loop = MarineLoop(
             MarineVehicle(true),
@@ -89,8 +123,10 @@ class AuvMover:
         self.true_params = true
         self.z = self.loop.z0.copy()
         self._tau: np.ndarray | None = None
-        # |tau_i| <= tau_max holds by construction (the clip acts through r_s, spec §9.6)
+        self._law = ctl
+        # steps in which the law's own command left |tau_i| <= tau_max (1 + TAU_TOL)
         self.saturation_violations = 0
+        self.tau_excess_max = 0.0  # the largest relative excess seen (round-off: < 0 or ~1e-16)
 
     def position(self) -> np.ndarray:
         x, y, psi = self.z[0:3]
@@ -125,10 +161,14 @@ class AuvMover:
         )
         h = dt_ref / self.substeps
         z = self.z
+        law = self._law
         for _ in range(self.substeps):
+            law.excess = -1.0
             z = rk4_step(self.loop.rhs, 0.0, z, h)
             if not np.all(np.isfinite(z)):
                 raise FloatingPointError("auv closed loop diverged")
+            self.tau_excess_max = max(self.tau_excess_max, law.excess)
+            self.saturation_violations += law.excess > TAU_TOL
         self.z = z
         self._tau = None
 

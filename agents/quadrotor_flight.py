@@ -173,6 +173,8 @@ class StepInfo:
     tilt: float
     scale: float = 1.0
     fallback: bool = False
+    #: the controller's own command at ``r_s`` before the final clamp (None: equals ``p2``)
+    p2_commanded: np.ndarray | None = None
 
 
 def _wrap(a: float) -> float:
@@ -348,8 +350,8 @@ class FlyableQuadrotor:
                     rs = reshape_reference(rs_d, p2_star, p2, np.linalg.inv(H1))
                 except np.linalg.LinAlgError:  # H1 singular: plain clipping
                     fallback = True
-        dxc, _p2_lin = ctrl.evaluate_with(xc, x, rs, sample)
-        return dxc, p2, StepInfo(p2, p2_star, True, rs, tilt, scale, fallback)
+        dxc, p2_lin = ctrl.evaluate_with(xc, x, rs, sample)
+        return dxc, p2, StepInfo(p2, p2_star, True, rs, tilt, scale, fallback, p2_lin)
 
     def derivative(self, z: np.ndarray, sp: Setpoint) -> np.ndarray:
         """Rate of the full state at a sample: plant under the limited command, controller laws.

@@ -34,6 +34,7 @@ from refswarm.agents.control.compensator import (
 )
 from refswarm.agents.control.design import ReferenceModel, desired_reference_input
 from refswarm.agents.control.position import PositionLoopGains
+from refswarm.agents.control.saturation import rk4_overshoot_bound
 from refswarm.agents.position_sensing import SENSING_DEFAULTS, PositionSensor, velocity_observer
 from refswarm.agents.quadrotor_flight import FlyableQuadrotor, PwmLimits, flyable_configuration
 from refswarm.agents.quadrotor_flight import Setpoint as FlightSetpoint
@@ -245,6 +246,8 @@ class PointMassMover:
         sl = self.ctrl.slices
         self._xr1 = slice(self.n + sl["xr1"].start, self.n + sl["xr1"].start + d)
         self._xr2 = slice(self.n + sl["xr2"].start, self.n + sl["xr2"].stop)
+        self._u = slice(self.n + sl["u"].start, self.n + sl["u"].stop)
+        self.clamp_max = 0.0  # the largest move of the post-step amplitude clamp, N
         self._reanchor()
 
     def position(self) -> np.ndarray:
@@ -330,15 +333,20 @@ class PointMassMover:
             k3 = self._rhs(0.0, z + 0.5 * h * k2, r_d)
             k4 = self._rhs(0.0, z + h * k3, r_d)
             z = z + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            u_own = z[self._u].copy()  # the compensator's own command, before the clamp
             self.ctrl.post_step(
                 z[self.n : self.n_ctrl] if self.observer is not None else z[self.n :]
             )
             if not np.all(np.isfinite(z)):
                 raise FloatingPointError("point-mass closed loop diverged")
             self.z = z
-            u = self.control()
-            if np.any(np.abs(u) > lim.u_max * (1 + 1e-9)) or np.any(
-                np.abs(u - u_before) > lim.du_max * h * (1 + 1e-3) + 1e-12
+            # Observed on the command before the clamp: RK4 over sigma* may overshoot u_max by
+            # at most h du_max / 2 (rk4_overshoot_bound); more, or a step beyond the rate box,
+            # is a violation of Theorem 2.4.1's limits.
+            move = float(np.max(np.abs(u_own - z[self._u])))
+            self.clamp_max = max(self.clamp_max, move)
+            if move > rk4_overshoot_bound(h, lim.du_max) * (1 + 1e-9) + 1e-12 or np.any(
+                np.abs(u_own - u_before) > lim.du_max * h * (1 + 1e-9) + 1e-12
             ):
                 self.saturation_violations += 1
 
@@ -369,9 +377,11 @@ class QuadrotorMover:
     (NED ``z = -z``).  At each controller step inside a reference tick the setpoint is the
     tick's start setpoint advanced by its own derivatives, ``p + v tau + a tau^2/2``,
     ``v + a tau``, ``a + j tau`` (the team reference is C^2, its jerk is the replica's finite
-    difference).  ``saturation_violations`` counts controller steps whose held ``p2`` left
-    ``[0, p2_max]`` or moved by more than ``rate_max dt``: the limits of the flyable
-    configuration are enforced by reshaping the reference input, so this must stay 0.
+    difference).  ``saturation_violations`` counts controller steps whose commanded ``p2``
+    (the controller's own output at the reshaped reference input, before the final clamp)
+    left ``[0, p2_max]`` or moved by more than ``rate_max dt``, beyond round-off (1e-9
+    relative): the limits are enforced by reshaping the reference input, so this stays 0;
+    with ``mode="clip"`` the clamp does the work and every clamped step counts.
     ``control()`` is the thrust force in the team frame, N.
 
     ``retarget`` (None by default) is a hook for a vehicle that is also commanded from outside
@@ -466,7 +476,8 @@ class QuadrotorMover:
                     continue
             prev = veh.p2.copy()
             info = veh.step(fsp)
-            p2 = info.p2
+            # observed on the controller's own command (before the clamp to the box)
+            p2 = info.p2 if info.p2_commanded is None else info.p2_commanded
             self.limited_steps += bool(info.limited)
             lo, hi = float(p2.min()), float(p2.max())
             rate = float(np.max(np.abs(p2 - prev)))

@@ -72,8 +72,28 @@ def reshape_reference(
     return r_d + M_inv @ dw
 
 
+def rk4_overshoot_bound(h: float, du_max: float) -> float:
+    """How far one RK4 step of ``du/dt = Sigma w`` (2.74) can carry ``u`` beyond ``u_max``.
+
+    Sigma* is evaluated at every stage, so each stage rate ``k_i`` obeys ``|k_i| <= du_max``
+    and is ``<= 0`` (pushing outward: 0) at a stage that lies on or beyond the bound, while the
+    step starts inside (after the previous clamp).  Maximising
+    ``u0 + h (k1 + 2 k2 + 2 k3 + k4) / 6 - u_max`` over these linear constraints, for every
+    pattern of stages inside/outside, gives ``h du_max / 2`` (attained: u0 = u_max, k1 = 0,
+    stage 2 inside at full rate, stage 3 beyond, stage 4 inside at full rate).  The
+    post-step clamp removes exactly this discretisation overshoot; a larger move means the
+    limits were not imposed by the compensator.  With no rate bound the overshoot is not
+    bounded by the limits (``inf``).
+    """
+    return 0.5 * h * du_max
+
+
 def clip_amplitude(u: np.ndarray, u_max: float) -> np.ndarray:
-    """Post-step projection onto |u_i| <= u_max (spec §3.4: RK4 stage mixing can overshoot)."""
+    """Post-step projection onto |u_i| <= u_max.
+
+    RK4 stage mixing can overshoot the bound by up to :func:`rk4_overshoot_bound`; the
+    projection removes that discretisation error only (callers observe the command before it).
+    """
     if not np.isfinite(u_max):
         return u
     return np.clip(u, -u_max, u_max)

@@ -5,6 +5,8 @@ import math
 import numpy as np
 import pytest
 import refswarm.agents.auv_kind  # noqa: F401  (registers "auv")
+import refswarm.agents.control.marine_common as marine_common
+from refswarm.agents.auv_kind import TAU_TOL
 from refswarm.agents.vehicle_kinds import Setpoint, make_mover
 
 
@@ -18,9 +20,9 @@ def _wave(t, v=0.5, amp=4.0, period=60.0):
     )
 
 
-def _fly(options, t_final=20.0, dt=0.01):
+def _fly(options, t_final=20.0, dt=0.01, offset=(0.0, 0.0)):
     s0 = _wave(0.0)
-    m = make_mover("auv", 2, s0.p, s0.v, options)
+    m = make_mover("auv", 2, s0.p + np.asarray(offset), s0.v, options)
     errs, taus = [], []
     for k in range(int(round(t_final / dt))):
         m.step(_wave(k * dt), dt, _wave((k + 1) * dt))
@@ -33,7 +35,10 @@ def test_auv_tracks_a_gentle_wave_with_unknown_perturbed_parameters():
     m, errs, taus = _fly({"seed": 3, "perturbation": 0.1})
     assert m.true_params != make_mover("auv", 2, [0, 0], [0.5, 0], {"perturbation": 0}).true_params
     assert errs.max() < 0.05 and errs[-1000:].max() < 0.03
-    assert np.abs(taus).max() <= 30.0 + 1e-9
+    # |tau1| reaches 30 N in the first seconds: the law's own command (re-evaluated at the
+    # reshaped reference input) stays in the box to round-off, not merely the clipped output
+    assert np.abs(taus[:, 0]).max() == 30.0
+    assert m.saturation_violations == 0 and m.tau_excess_max <= TAU_TOL
     # position() is the point a_off ahead of the centre of gravity
     x, y, psi = m.state()[:3]
     assert np.allclose(m.position(), [x + math.cos(psi), y + math.sin(psi)])
@@ -49,3 +54,23 @@ def test_auv_options_are_checked():
         make_mover("auv", 3, [0, 0, 0], [0, 0, 0], {})
     with pytest.raises(ValueError, match="a_s"):
         make_mover("auv", 2, [0, 0], [0, 0], {"a_off": 0.15})
+
+
+SATURATED = dict(seed=3, tau1_max=5.0, tau2_max=2.0)
+
+
+def test_auv_own_command_stays_in_the_box_while_saturated():
+    """2 m off the wave with 5 N / 2 N m: tau is at a bound most of the time (measured 83 %)."""
+    m, _, taus = _fly(SATURATED, t_final=5.0, offset=(0.0, 2.0))
+    at_bound = np.any(np.abs(taus) >= np.array([5.0, 2.0]), axis=1)
+    assert at_bound.mean() > 0.5
+    assert m.saturation_violations == 0
+    assert m.tau_excess_max <= TAU_TOL  # measured 1e-13: round-off of the exact inverse
+
+
+def test_a_clip_without_the_reshaped_reference_is_counted(monkeypatch):
+    """Break the limit: clip tau* but leave r_s alone, so the law never produces the clip."""
+    monkeypatch.setattr(marine_common, "reshape_reference", lambda r_d, w, ws, M: np.array(r_d))
+    m, _, taus = _fly(SATURATED, t_final=5.0, offset=(0.0, 2.0))
+    assert np.abs(taus).max(axis=0).tolist() == [5.0, 2.0]  # the applied tau looks fine...
+    assert m.saturation_violations > 100  # ...the law's command does not (measured 478 of 500)
