@@ -7,13 +7,15 @@ columns) and the figure's comparison case (columns with the suffix ``_b``), writ
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
 
 import numpy as np
 from refswarm.agents.control.compensator import lyapunov
+from refswarm.agents.control.saturation import clip_amplitude, rk4_overshoot_bound
 from refswarm.dynamics.integrate import Trajectory
+from refswarm.dynamics.integrate import simulate as integrate
 from refswarm.missions.reproduce import ch2_setups as setups
 from refswarm.missions.reproduce.output import columns_of, figure, write_csv, write_metrics
 from refswarm.missions.reproduce.registry import Example
@@ -25,6 +27,8 @@ class Run:
 
     setup: setups.Setup
     traj: Trajectory
+    #: the compensator's ``u`` after every RK4 step, before the post-step amplitude clamp
+    u_commanded: np.ndarray = field(default_factory=lambda: np.zeros((0, 1)))
 
     @property
     def t(self) -> np.ndarray:
@@ -76,11 +80,59 @@ class Run:
             ]
         )
 
+    def limit_report(self) -> dict:
+        """Theorem 2.4.1's limits observed on the command before the clamp, at every step.
 
-def simulate(setup: setups.Setup) -> Run:
-    """Run ``setup`` over its horizon, logging every step; divergence ends the run early."""
-    traj = setup.closed_loop().run(setup.horizon, setup.h, every=1, stop_on_divergence=True)
-    return Run(setup, traj)
+        The clamp may move ``u`` by the RK4 discretisation overshoot only,
+        :func:`rk4_overshoot_bound` ``= h du_max / 2`` (with no rate bound: ``h/2`` times the
+        largest sampled candidate rate ``du*``); and every step's increment of the command obeys
+        ``|u(t+h) - u(t)| <= h du_max``.  A step that breaks either counts as a violation.
+        """
+        lim = self.setup.controller.limits
+        h = self.setup.h
+        pre = self.u_commanded
+        if np.isfinite(lim.du_max):
+            tol = rk4_overshoot_bound(h, lim.du_max)
+        else:
+            tol = rk4_overshoot_bound(h, float(np.max(np.abs(self.traj.outputs["du_star"]))))
+        post = clip_amplitude(pre, lim.u_max)
+        u0 = self.traj.x[0, self.n :][self.setup.controller.slices["u"]]
+        prev = np.vstack([u0[None, :], post[:-1]])
+        move = np.max(np.abs(pre - post), axis=1) if pre.size else np.zeros(0)
+        rate = np.max(np.abs(pre - prev), axis=1) / h if pre.size else np.zeros(0)
+        bad = (move > tol * (1 + 1e-9) + 1e-15) | (rate > lim.du_max * (1 + 1e-9))
+        return {
+            "clamp_tolerance": float(tol),
+            "max_clamp_move": float(move.max(initial=0.0)),
+            "max_commanded_rate": float(rate.max(initial=0.0)),
+            "saturation_violations": int(np.count_nonzero(bad)),
+        }
+
+
+def simulate(setup: setups.Setup, every: int = 1) -> Run:
+    """Run ``setup`` over its horizon, logging every ``every`` steps and the command before the
+    clamp at every step; divergence ends the run early."""
+    loop = setup.closed_loop()
+    sl = setup.controller.slices["u"]
+    n = loop.n
+    commanded: list[np.ndarray] = []
+
+    def post_step(t: float, z: np.ndarray) -> np.ndarray:
+        commanded.append(z[n:][sl].copy())
+        return loop.post_step(t, z)
+
+    traj = integrate(
+        loop.rhs,
+        loop.z0,
+        setup.horizon,
+        setup.h,
+        post_step=post_step,
+        observe=loop.observe,
+        every=every,
+        stop_on_divergence=True,
+    )
+    m = setup.controller.m
+    return Run(setup, traj, np.array(commanded).reshape(-1, m))
 
 
 @cache
@@ -124,6 +176,7 @@ def run_metrics(run: Run) -> dict:
         "min_x": np.min(x, axis=0).tolist(),
         "max_x": np.max(x, axis=0).tolist(),
         "max_abs_e_after_5s": _masked_max(_inf_norm(x - run.xr1), run.window(5, t[-1])),
+        **run.limit_report(),
     }
     if np.isfinite(lim.u_max):
         m["saturated_fraction"] = float(np.mean(np.any(np.abs(run.u) >= lim.u_max - 1e-9, axis=1)))

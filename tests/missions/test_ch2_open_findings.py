@@ -36,16 +36,17 @@ from dataclasses import replace
 import numpy as np
 from refswarm.agents.control.compensator import AdaptiveCompensator, CompensatorInitial
 from refswarm.missions.reproduce import ch2_setups as S
-from refswarm.missions.reproduce.ch2 import spacecraft_run
+from refswarm.missions.reproduce.ch2 import simulate, spacecraft_run
 
 W = np.pi / 5.0
 H = 2e-3
 
 
 def _run(setup):
-    tr = setup.closed_loop().run(setup.horizon, setup.h, every=10, stop_on_divergence=True)
-    assert tr.diverged is None, tr.diverged
-    return tr
+    """The closed loop, logged every 10 steps; the command before the clamp at every step."""
+    run = simulate(setup, every=10)
+    assert run.traj.diverged is None, run.traj.diverged
+    return run
 
 
 def _zero_crossing_period(t, x, t0):
@@ -79,7 +80,8 @@ def _case_e_true_start_on_xd(horizon: float):
 def test_case_e_printed_data_is_captured_by_the_plant_limit_cycle():
     """Fig. 2.6 not reproduced: proposed gains, printed initial data -> large 5-s limit cycle."""
     s = S.lienard("E", h=H, horizon=20.0)
-    tr = _run(s)
+    run = _run(s)
+    tr = run.traj
     t, x = tr.t, tr.x[:, :2]
     sl = s.controller.slices
     xr1 = tr.x[:, 2 + sl["xr1"].start : 2 + sl["xr1"].stop]
@@ -94,13 +96,14 @@ def test_case_e_printed_data_is_captured_by_the_plant_limit_cycle():
     assert np.abs(x - xr1)[t >= 17.0].max() < 0.05
     # and the limits are active and respected
     u = tr.outputs["u"][:, 0]
-    assert np.abs(u).max() <= 0.53 + 1e-9
+    assert run.limit_report()["saturation_violations"] == 0  # the command, before the clamp
     assert np.mean(np.abs(u[late]) >= 0.53 - 1e-9) > 0.3
 
 
 def test_case_e_close_agreement_orbit_exists_but_only_from_a_start_on_xd():
     """The algorithm's own "close agreement" orbit (bistability): true Theta0, start on x_d."""
-    tr = _run(_case_e_true_start_on_xd(25.0))
+    run = _run(_case_e_true_start_on_xd(25.0))
+    tr = run.traj
     t, x = tr.t, tr.x[:, :2]
     late = t >= 15.0  # one period of x_d
     e1 = x[late, 0] - np.sin(W * t[late])
@@ -113,7 +116,7 @@ def test_case_e_close_agreement_orbit_exists_but_only_from_a_start_on_xd():
     assert np.abs(x[late, 1]).max() < 1.1
     assert 9.5 < _zero_crossing_period(t, x[:, 0], 8.0) < 10.5
     u = tr.outputs["u"][:, 0]
-    assert np.abs(u).max() <= 0.53 + 1e-9
+    assert run.limit_report()["saturation_violations"] == 0  # the command, before the clamp
     assert np.mean(np.abs(u[late]) >= 0.53 - 1e-9) > 0.2  # the constraint is active (39 %)
 
 
@@ -129,13 +132,14 @@ def test_spacecraft_saturated_regulates_with_slow_adaptation():
     assert x[:, 1].min() > -0.2 and x[:, 1].max() < 0.4
     assert x[:, 2].min() > -0.4 and x[:, 2].max() < 0.2
     u, du = run.u, run.du
-    assert np.abs(u).max() <= 1.0 + 1e-9 and np.abs(du).max() <= 0.5 + 1e-9
+    assert run.limit_report()["saturation_violations"] == 0  # the command, before the clamp
+    assert np.abs(du).max() <= 0.5 + 1e-9
     assert np.abs(u).max() > 1.0 - 1e-9  # the amplitude limit is reached
 
 
 def test_spacecraft_saturated_drifts_with_the_proposed_gains():
     """Failure mode of the spec's Gamma_1 = 10 I: the reference is dragged, ||x|| grows to ~1."""
-    tr = _run(S.spacecraft(True, gains=S.SPACECRAFT_GAINS_SPEC, h=H, horizon=12.0))
+    tr = _run(S.spacecraft(True, gains=S.SPACECRAFT_GAINS_SPEC, h=H, horizon=12.0)).traj
     t, x = tr.t, tr.x[:, :3]
     norm = np.abs(x).max(axis=1)
     # ||x|| grows monotonically from 0.4: 0.58 at 8 s, 0.77 at 12 s, 0.97 at 20 s (h = 1e-3)

@@ -1,8 +1,12 @@
 """Chapter 2 examples against the acceptance criteria (spec §6.2-§6.5), tightened to what this
 reproduction achieves (the spec prototype's values in brackets where they differ)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
+import refswarm.agents.control.compensator as compensator
+from refswarm.agents.control.saturation import rk4_overshoot_bound
 from refswarm.missions.reproduce import ch2_setups as setups
 from refswarm.missions.reproduce.ch2 import (
     lienard_run,
@@ -35,15 +39,24 @@ REACHES = {
 }
 
 
+#: the largest move of the post-step clamp, measured at h = 1e-3 (the bound: h du_max / 2)
+CLAMP_MOVE = {"D": 8.8e-4, "E": 9.5e-4, "spacecraft-S": 2.2e-4, "scalar-rate": 8.9e-4}
+
+
 @pytest.mark.parametrize("case", list(CONSTRAINED))
-def test_limits_hold_at_every_sample_and_are_reached(case):
+def test_limits_hold_at_every_step_before_the_clamp_and_are_reached(case):
+    """Observed on the compensator's own command after each RK4 step, before the clamp."""
     run = CONSTRAINED[case]()
     lim = run.setup.controller.limits
     u, du = run.u, run.du
-    assert np.max(np.abs(u)) <= lim.u_max + TOL
-    assert np.max(np.abs(du)) <= lim.du_max + TOL
-    # the increment RK4 actually applied over each step obeys the rate bound too
-    assert np.max(np.abs(np.diff(u, axis=0))) / run.setup.h <= lim.du_max + TOL
+    rep = run.limit_report()
+    assert rep["saturation_violations"] == 0
+    assert rep["max_commanded_rate"] <= lim.du_max * (1 + TOL)
+    assert rep["max_clamp_move"] <= rep["clamp_tolerance"]
+    if case in CLAMP_MOVE:  # RK4 overshoots at the amplitude bound, by about the bound itself
+        assert rep["clamp_tolerance"] == rk4_overshoot_bound(run.setup.h, lim.du_max)
+        assert 0.5 * CLAMP_MOVE[case] < rep["max_clamp_move"] < 1.1 * CLAMP_MOVE[case]
+    assert np.max(np.abs(du)) <= lim.du_max + TOL  # the sampled applied rate (stage 1)
     if "amplitude" in REACHES[case]:
         assert np.max(np.abs(u)) >= lim.u_max - TOL
     if "rate" in REACHES[case]:
@@ -53,6 +66,17 @@ def test_limits_hold_at_every_sample_and_are_reached(case):
     m = run.setup.controller.m
     dets = np.abs(np.linalg.det(Theta_r.reshape(-1, m, m)))
     assert np.min(dets) > 1e-3  # L3: Theta_r stays clearly nonsingular
+
+
+def test_a_broken_amplitude_limit_is_counted_before_the_clamp(monkeypatch):
+    """sigma* enforcing 2 u_max: the clamped u stays in the box, the command does not."""
+    sigma = compensator.sigma_star
+    monkeypatch.setattr(compensator, "sigma_star", lambda u, w, a, b: sigma(u, w, 2.0 * a, b))
+    run = simulate(replace(setups.lienard("D"), horizon=3.0))
+    rep = run.limit_report()
+    assert np.max(np.abs(run.u)) <= 0.6  # what the old test looked at
+    assert rep["saturation_violations"] > 1000  # measured 1940 of 3000 steps
+    assert rep["max_clamp_move"] > 1.5 * rep["clamp_tolerance"]  # a full step h du_max: 2x
 
 
 @pytest.mark.parametrize(

@@ -25,7 +25,9 @@ def test_estimator_follows_a_signal_and_its_derivative():
 def test_corollary_variant_tracks_under_limits_on_case_D():
     run = simulate(setups.lienard("D", variant="V3"))
     m = run_metrics(run)
-    assert m["max_abs_u"] <= 0.6 + 1e-9 and m["max_abs_du"] <= 2.0 + 1e-9
-    assert m["max_abs_u"] >= 0.6 - 1e-9
+    # observed before the post-step clamp: moves of at most h du_max / 2 (RK4 at the bound)
+    assert m["saturation_violations"] == 0 and m["max_commanded_rate"] <= 2.0 * (1 + 1e-9)
+    assert 0.0 < m["max_clamp_move"] <= m["clamp_tolerance"]  # measured 1.9e-4 of 1e-3
+    assert m["max_abs_du"] <= 2.0 + 1e-9 and m["max_abs_u"] >= 0.6 - 1e-9
     assert m["max_track_error_last_5s"] <= 0.025  # measured 0.0177
     assert "Theta2" not in run.setup.controller.slices  # no Theta2, no Jacobian needed

@@ -27,6 +27,25 @@ def _win(tr, t0, t1=math.inf):
     return (tr.t >= t0 - 1e-9) & (tr.t <= t1 + 1e-9)
 
 
+def _law_excess(tr, path="circle", **kw):
+    """Largest relative excess over tau_max of the law's OWN command at every saturated sample.
+
+    The clip acts through the reference input (spec §9.6): the law evaluated again at the
+    logged reshaped ``r_s`` must produce the clipped command itself, not merely be clipped.
+    """
+    law = indirect_loop(path, **kw).controller
+    t1, t2 = law.gains.tau_max
+    o, worst = tr.outputs, -1.0
+    sat = np.flatnonzero(o["saturated"][:, 0] == 1.0)
+    assert sat.size, "the limits were not exercised"
+    for k in sat:
+        z = tr.x[k].tolist()
+        rs = (o["rs1"][k, 0], o["rs2"][k, 0])
+        own = law.control(tr.t[k], z[0:6], z[6:10], rs, z[10:], True)[5]
+        worst = max(worst, abs(own["tau1_star"]) / t1 - 1.0, abs(own["tau2_star"]) / t2 - 1.0)
+    return worst
+
+
 def test_q2des_derivative_and_error_kinematics_match_finite_differences():
     """(5.14) with the restored minus sign (AMB-6) and d/dt[e_d cos b, e_d sin b] = q2."""
     p = squid2(1.0)
@@ -98,7 +117,7 @@ def test_indirect_circle_converges_bow_first_nonsingular(c_circle):  # AC-C2..C5
     assert np.all((np.abs(o["tau2"][w40, 0]) >= 3.0) & (np.abs(o["tau2"][w40, 0]) <= 3.6))
     assert np.all(np.abs(tr.x[w40, 3] - 1.0) <= 0.05)
     assert np.all((np.abs(tr.x[w40, 5]) >= 0.095) & (np.abs(tr.x[w40, 5]) <= 0.105))
-    assert max(np.abs(o["tau1"]).max(), np.abs(o["tau2"]).max()) <= 30.0 + 1e-9  # AC-C7
+    assert _law_excess(tr) <= 1e-9  # AC-C7 on the law's own command (round-off: 1e-14)
     assert o["saturated"][:, 0].max() == 1.0  # the limits were exercised
     # the text's "u > 0 throughout" is not met: a short stern-way dip at the start (spec AC-C4)
     assert -0.3 < tr.x[:, 3].min() < 0.0
@@ -137,8 +156,8 @@ def test_indirect_eight_initial_error_and_a03_smooth():  # AC-C9, AC-C11
     assert b.diverged is None
     assert np.abs(o["e_d"][w, 0] - 0.3).max() < 0.005 and np.abs(o["beta"][w, 0]).max() < 0.01
     assert b.x[:, 3].min() >= -1e-9
-    assert -15 <= o["tau1"].min() and o["tau1"].max() <= 35 + 1e-9
-    assert np.abs(o["tau2"]).max() <= 15 + 1e-9
+    assert _law_excess(b, "eight", a=0.3, tau_max=(35.0, 15.0)) <= 1e-9  # own command
+    assert -15 <= o["tau1"].min()
 
 
 def test_indirect_eight_a02_enters_saturated_oscillation():  # spec §9.5 deviation
@@ -161,7 +180,7 @@ def test_indirect_eight_literal_hats_meet_the_open_target():
     assert tr.diverged is None
     assert np.abs(o["e_d"][w, 0] - 0.2).max() < 0.02 and np.abs(o["beta"][w, 0]).max() < 0.1
     assert tr.x[w, 3].min() > 0 and tr.x[:, 3].min() >= -1e-9
-    assert max(np.abs(o["tau1"]).max(), np.abs(o["tau2"]).max()) <= 30 + 1e-9
+    assert _law_excess(tr, "eight", a=0.2, variant="literal") <= 1e-9  # the law's own command
 
 
 def test_trajectory_columns():

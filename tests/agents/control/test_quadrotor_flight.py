@@ -36,7 +36,8 @@ def _fly(mode: str, horizon: float = 14.0):
     try:
         for _ in range(int(round(horizon / cfg.dt))):
             info = veh.step(_manoeuvre(veh.t))
-            p2.append(info.p2.copy())
+            # the controller's own command, before the clamp that removes round-off
+            p2.append((info.p2 if info.p2_commanded is None else info.p2_commanded).copy())
             limited += info.limited
             err.append(np.linalg.norm(veh.x[0:3] - _manoeuvre(veh.t).position))
             t.append(veh.t)
@@ -64,12 +65,13 @@ def test_limits_hold_at_every_step_and_are_active(reshaped):
     cfg, p2, err, t, limited, diverged, veh = reshaped
     assert diverged is None
     lim = cfg.limits
-    assert p2.min() >= -1e-9 and p2.max() <= lim.p2_max + 1e-9
+    # observed on the commanded p2 (round-off: 1e-12 of the box, measured 1e-16)
+    assert p2.min() >= -1e-12 and p2.max() <= lim.p2_max * (1 + 1e-12)
     rate = np.abs(np.diff(p2, axis=0)).max(axis=1)
-    assert rate.max() <= lim.rate_max * cfg.dt + 1e-9
+    assert rate.max() <= lim.rate_max * cfg.dt * (1 + 1e-12)
     # the manoeuvre drives the command onto its limits
     assert limited > 100
-    assert p2.min() == 0.0
+    assert abs(p2.min()) <= 1e-12
     assert rate.max() >= 0.999 * lim.rate_max * cfg.dt
 
 
@@ -84,9 +86,11 @@ def test_tracking_recovers_after_saturation(reshaped):
 
 def test_plain_clipping_fails_where_reshaping_holds(reshaped):
     """The finding of spec §5.4 in the flyable loop: clipping winds up and loses the vehicle."""
-    _cfg, _p2, err_c, _t, _lim, diverged, _veh = _fly("clip")
+    cfg, p2_c, err_c, _t, _lim, diverged, _veh = _fly("clip")
     lost = diverged is not None or err_c[-1] > 1.0
     assert lost
+    # and the limit test above fails on it: the command leaves the box, only the clamp holds
+    assert p2_c.max() > 1.5 * cfg.limits.p2_max or p2_c.min() < -0.5 * cfg.limits.p2_max
     # the literal exact inverse of spec §3.10 recovers but with a metre-scale excursion
     _cfg, _p2, err_x, t_x, _lim, div_x, _veh = _fly("reshape-exact", horizon=5.0)
     _, _, err_r, t_r, _, _, _ = reshaped
