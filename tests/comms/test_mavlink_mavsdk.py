@@ -9,8 +9,9 @@ import math
 import time
 
 import pytest
+from udp_helpers import mavsdk_module  # noqa: E402
 
-mavsdk = pytest.importorskip("mavsdk")
+mavsdk = mavsdk_module()  # required under CI, a truthful skip elsewhere
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk  # noqa: E402
 from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
 from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw  # noqa: E402

@@ -6,7 +6,6 @@ import json
 import math
 import os
 import random
-import shutil
 import socket
 import subprocess
 import sys
@@ -22,7 +21,7 @@ from refswarm.comms.mavlink.protocol import (
     pack,
     signing_key,
 )
-from udp_helpers import ROOT, free_udp_block, free_udp_port
+from udp_helpers import ROOT, free_udp_block, free_udp_port, installed_script, mavproxy_script
 
 
 class Client:
@@ -149,7 +148,7 @@ def test_fuzzing_and_nan_setpoints_leave_the_vehicle_running(sitl_factory, tmp_p
     assert s["rejected"] == n_nan
     assert s["setpoints"] >= 10 + n_fuzz // 5 * 0.7
     # the .tlog is readable by pymavlink's mavlogdump.py
-    dump = shutil.which("mavlogdump.py", path=os.path.dirname(sys.executable))
+    dump = installed_script("mavlogdump.py", "pymavlink")  # pymavlink: a hard dependency
     assert dump is not None
     out = subprocess.run(
         [sys.executable, dump, "--types", "COMMAND_ACK,AUTOPILOT_VERSION", str(tlog)],
@@ -206,9 +205,7 @@ def test_signing_refuses_unsigned_commands_and_accepts_signed(sitl_factory):
 
 
 def test_mavproxy_routes_four_vehicles_and_commands_one(sitl_factory, tmp_path):
-    mavproxy = shutil.which("mavproxy.py", path=os.path.dirname(sys.executable))
-    if mavproxy is None:
-        pytest.skip("MAVProxy not installed (it is in the test extra)")
+    mavproxy = mavproxy_script()  # required under CI, a truthful skip elsewhere
     gcs, out = free_udp_port(), free_udp_port()
     api = free_udp_block(4)
     listener = Client(out, sysid=250)

@@ -16,7 +16,6 @@ import csv
 import json
 import math
 import os
-import shutil
 import signal
 import socket
 import subprocess
@@ -26,7 +25,15 @@ from pathlib import Path
 
 import pytest
 from refswarm.comms.mavlink.protocol import DatagramParser, new_mav
-from udp_helpers import ROOT, first_item, free_udp_block, free_udp_port  # noqa: E402
+from udp_helpers import (  # noqa: E402
+    MAVPROXY_INSTALL,
+    ROOT,
+    first_item,
+    free_udp_block,
+    free_udp_port,
+    mavproxy_script,
+    mavsdk_module,
+)
 
 MISSION = "quadrotor-formation"
 
@@ -212,10 +219,11 @@ async def _mavsdk_session(port: int):
 
 
 def test_mavsdk_commands_vehicle_1_and_mavproxy_routes_all_four(runs, tmp_path):
-    pytest.importorskip("mavsdk")
-    mavproxy = shutil.which("mavproxy.py", path=os.path.dirname(sys.executable))
-    if mavproxy is None:
-        pytest.skip("MAVProxy not installed (it is in the test extra)")
+    mavsdk_module()  # required under CI, a truthful skip elsewhere
+    try:
+        mavproxy = mavproxy_script()  # required under CI (missing fails the test)
+    except pytest.skip.Exception:
+        mavproxy = None  # outside CI: the MAVSDK part still runs, the routing part is skipped
     api, gcs, routed = free_udp_block(4), free_udp_port(), free_udp_port()
     out = tmp_path / "run"
     run = runs(
@@ -223,31 +231,34 @@ def test_mavsdk_commands_vehicle_1_and_mavproxy_routes_all_four(runs, tmp_path):
          "--mavlink-gcs-port", str(gcs), "--mavlink-bind-base", "0"], out,
     )  # fmt: skip
     listener = Listener(routed)
-    proxy = subprocess.Popen(
-        [sys.executable, mavproxy, f"--master=udpin:127.0.0.1:{gcs}",
-         f"--out=udpout:127.0.0.1:{routed}", f"--state-basedir={tmp_path}"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, stdin=subprocess.PIPE,
-        text=True, env=dict(os.environ, MAVLINK20="1"),
-    )  # fmt: skip
+    proxy = None
+    if mavproxy is not None:
+        proxy = subprocess.Popen(
+            [sys.executable, mavproxy, f"--master=udpin:127.0.0.1:{gcs}",
+             f"--out=udpout:127.0.0.1:{routed}", f"--state-basedir={tmp_path}"],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, stdin=subprocess.PIPE,
+            text=True, env=dict(os.environ, MAVLINK20="1"),
+        )  # fmt: skip
     try:
-        # MAVProxy: all four system ids come through on the routed port
-        seen: dict[int, object] = {}
-        end = time.monotonic() + 30.0
-        while time.monotonic() < end and len(seen) < 4:
-            for m in listener.collect(0.2):
-                if m.get_type() == "LOCAL_POSITION_NED":
-                    seen[m.get_srcSystem()] = m
-        assert sorted(seen) == [1, 2, 3, 4]
+        if proxy is not None:  # MAVProxy: all four system ids come through on the routed port
+            seen: dict[int, object] = {}
+            end = time.monotonic() + 30.0
+            while time.monotonic() < end and len(seen) < 4:
+                for m in listener.collect(0.2):
+                    if m.get_type() == "LOCAL_POSITION_NED":
+                        seen[m.get_srcSystem()] = m
+            assert sorted(seen) == [1, 2, 3, 4]
         # MAVSDK on vehicle 1's developer-API port
         res = asyncio.run(asyncio.wait_for(_mavsdk_session(api), 60))
     finally:
         listener.close()
-        proxy.terminate()
-        try:
-            proxy.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            proxy.kill()
-            proxy.wait(timeout=5)
+        if proxy is not None:
+            proxy.terminate()
+            try:
+                proxy.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                proxy.kill()
+                proxy.wait(timeout=5)
     assert run.stop() == 130  # interrupted run: what was recorded is written
     assert "Traceback" not in run.stderr
     FlightMode = res["FlightMode"]
@@ -302,6 +313,11 @@ def test_mavsdk_commands_vehicle_1_and_mavproxy_routes_all_four(runs, tmp_path):
         assert (out / f"vehicle-{i}.tlog").stat().st_size > 10_000
     print(f"MAVSDK: goal reached to {res['dist']:.2f} m in {res['reach_s']:.1f} s; "
           f"loss -> hold after {delay:.3f} s; {compared} telemetry samples = simulation")  # fmt: skip
+    if mavproxy is None:
+        pytest.skip(
+            "the MAVSDK checks passed; MAVProxy routing was not checked: MAVProxy is not "
+            f"installed (the README's test command runs `{MAVPROXY_INSTALL}`)"
+        )
 
 
 # --------------------------------------------------------------------------- streamer -> run
