@@ -8,10 +8,8 @@ import textwrap
 import time
 
 import pytest
-
-pytest.importorskip("zenoh")
-
-from refswarm.comms.zenoh_session import EmbeddedRouter, ZenohBus, session_config  # noqa: E402
+import zenoh  # noqa: F401  (a hard dependency: a broken install fails, never skips)
+from refswarm.comms.zenoh_session import EmbeddedRouter, ZenohBus, session_config
 
 
 def _wait_for(predicate, timeout):

@@ -15,18 +15,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import zenoh  # noqa: F401  (a hard dependency: a broken install fails, never skips)
+from refswarm.comms.messages import Codec, Decision
+from refswarm.comms.zenoh_session import ZenohBus
+from refswarm.comms.zenoh_transport import make_frame
+from refswarm.missions.build import Overrides
+from refswarm.missions.launcher import LaunchError, LaunchOptions, run_processes
+from refswarm.missions.rundir import LIBRARY, bundled
+from refswarm.missions.scoring import WALL_CLOCK_KEYS, score
 
-pytest.importorskip("zenoh")
-
-from refswarm.comms.messages import Codec, Decision  # noqa: E402
-from refswarm.comms.zenoh_session import ZenohBus  # noqa: E402
-from refswarm.comms.zenoh_transport import make_frame  # noqa: E402
-from refswarm.missions.build import Overrides  # noqa: E402
-from refswarm.missions.launcher import LaunchError, LaunchOptions, run_processes  # noqa: E402
-from refswarm.missions.rundir import LIBRARY, bundled  # noqa: E402
-from refswarm.missions.scoring import WALL_CLOCK_KEYS, score  # noqa: E402
-
-from tests.missions.conftest import run_bundled  # noqa: E402
+from tests.missions.conftest import run_bundled
 
 ROOT = Path(__file__).resolve().parents[2]
 
