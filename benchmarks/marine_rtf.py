@@ -1,7 +1,9 @@
 """Real-time factors of the marine vehicles (issue 7): run with OPENBLAS_NUM_THREADS=1.
 
 1. ``ch6-indirect-circle``: the Sec. 6.4 closed loop (one vehicle, 46 states) over 60 s at the
-   reproduction's RK4 step of 1 ms (and at 2 ms, which gives the same result to 4 digits).
+   spec's RK4 step of 1 ms and at the reproduction's 2 ms, and how far apart the two runs are
+   (the largest difference of the vehicle state on a common 0.1 s grid, and the number of
+   significant digits it leaves).
 2. One ``auv`` mover (agents/auv_kind.py) following a wave at the missions' 10 ms tick.
 3. The bundled ``auv-target-detection`` mission (4 vehicles, 200 s), whole-mission factor and
    per vehicle (factor x vehicles).
@@ -35,13 +37,21 @@ def _wave(t):
 
 
 def main() -> None:
+    runs = {}
     for h in (1e-3, 2e-3):
         t0 = time.perf_counter()
-        indirect_loop("circle").run(60.0, h, every=1000)
+        runs[h] = indirect_loop("circle").run(60.0, h, every=int(round(0.1 / h)))
         el = time.perf_counter() - t0
         print(
             f"ch6-indirect-circle  h = {h * 1e3:.0f} ms: {el:6.2f} s wall, {60.0 / el:6.1f}x real time"
         )
+    a, b = runs[1e-3].x[:, :6], runs[2e-3].x[:, :6]
+    diff = float(np.abs(a - b).max())
+    scale = float(np.abs(a).max())
+    print(
+        f"  1 ms vs 2 ms: max |d(x, y, psi, u, v, r)| = {diff:.2e} (state scale {scale:.2f}: "
+        f"{-math.log10(diff / scale):.1f} significant digits)"
+    )
     s0 = _wave(0.0)
     m = make_mover("auv", 2, s0.p, s0.v, {"seed": 1})
     t0 = time.perf_counter()

@@ -1,23 +1,14 @@
 """Benchmark of the flyable quadrotor (controller + plant) on one core.
 
-Prints: a profile of one vehicle step broken down by function; the cost of each component in
-its straightforward form ("before") and in the restructured form the vehicle uses ("after");
-steps per second; and the real-time factor of ``ch3-quadrotor-position`` over 60 s.
-
-Before/after of the restructuring (CPU time per step at dt = 5 ms, same harness, recorded on
-the 2-core development machine while other jobs ran):
-
-- 120 us (42x real time): the straightforward path, commit ad3eab3's numpy-matrix controller
-  evaluated twice per sample (once at r_s = 0 for the affine offset, once for the rates) and
-  the plant advanced by ``rk4_step`` over ``Quadrotor.derivative``;
-- 93 us (54x): one evaluation per sample (``p2`` affine in ``r_s``, spec §3.10) and the
-  held-input RK4 ``Quadrotor.step_held`` on Python floats;
-- 60 us (84x; 70x for the whole 60 s reproduction including setpoints and recording): the
-  controller core on Python floats (``J_3^{-1}``, ``J_3^T``, ``d/dt J_3^{-1}`` are sparse),
-  fused 4 x 8 products, the affine map formed only at saturated samples, fused state packing.
-
-Numba was not used: plain numpy/Python meets the 50x goal at the flyable step of 5 ms (not at
-2 ms: about 30x), so a compiled kernel would add a dependency and a start-up cost for no need.
+Prints, all measured in the same run: a profile of one vehicle step broken down by function;
+the CPU cost of each component in its straightforward form (the baseline: two full controller
+evaluations per sample, the plant's RK4 over four ``derivative()`` calls) next to the form the
+vehicle uses (one evaluation, the affine map only at saturated samples; the held-input
+``step_held``); steps per second of ``FlyableQuadrotor.step`` and its real-time factor; and the
+real-time factor of ``ch3-quadrotor-position`` over 60 s.  The goal is 50x real time at the
+flyable step of 5 ms; ``--dt 0.002`` prints the same figures for the 500 Hz variant.
+Timings are CPU time (``time.process_time``, best of a few batches) on a possibly shared
+machine: compare the rows of one run, not figures across runs or machines.
 
 Run from the repository root:  ``OPENBLAS_NUM_THREADS=1 python benchmarks/quadrotor_step.py``
 (``--quick`` for a shorter run, ``--dt 0.002`` for the 500 Hz variant).

@@ -4,20 +4,13 @@ per-pair loop of the same equations, and the real-time factor of every bundled m
 Run:  OPENBLAS_NUM_THREADS=1 python benchmarks/replica_step.py [--no-missions]
 Goal (issue 4): the 64-teammate replica at least 30x faster than real time at dt_ref = 0.01 s.
 
-NOT MET.  Before/after the restructuring of the condensed pair path (commit 44e6190's
-``team_rhs`` vs this one, same harness, CPU time per step from ``time.process_time`` on the
-shared 2-core machine, interleaved runs, load average 5-12): n = 64: 0.442-0.446 ms
-(22.5x real time) -> 0.427-0.453 ms (22-23x, a 3 % gain at best, within the noise of one
-round); n = 16: 0.18 ms (55x) either way.  Replica states bit-identical (checked in each
-run, and tests/dynamics/test_team_reference.py pins the new path against the pdist form).  What was
-changed: the condensed mask is cached per mask object, ``squareform`` is replaced by two flat
-assignments, and the obstacle sum is skipped when no obstacle is in range.  Where the rest
-goes (per right-hand side, n = 64, ~107 us): ``pdist`` 15 us, the ``einsum`` of
-``W @ pos`` 17 us, the elementwise (10.7) arithmetic on 2016 pairs ~15 us, the obstacle
-force 17 us (when in range), the desired trajectories 8 us.  Reaching 83 us would need a
-different floating-point summation for ``W @ pos`` (BLAS matmul or a compiled kernel), which
-changes the bits of every replica state: a decision for the lead, not taken here (numba is
-not installed, and a numba kernel would have to become the sole implementation).
+Every figure is measured in the run that prints it: per n, the wall time of one vectorised
+step (``Replica.step``), of one step of the per-pair loop (the baseline, same equations, same
+run), their ratio, the vectorised step's real-time factor (goal: >= 30 at n = 64; the printed
+``x real time`` column says whether it is met on the machine at hand) and the largest
+difference between the two states after the same number of steps (the two sum in different
+orders, so round-off, not zero).  The timings are wall-clock on a possibly shared machine:
+compare the columns of one run, not figures across runs.
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 Full-horizon runs use RK4 at h = 2 ms, as the reproductions do, and share their simulations
 (``run_case`` caches them per process); the spec's 1 ms gives the same Sec. 6.4 circle to four
-digits.
+digits (``benchmarks/marine_rtf.py`` prints the difference: 5.1e-4 on a state of size 10).
 """
 
 import math
