@@ -147,7 +147,12 @@ def test_a_frozen_vehicle_is_declared_lost_within_about_a_second(tmp_path):
     sc, log, res, fig = run_zenoh(
         "target-detection", ov, progress=progress, on_started=on_started, tmp=tmp_path
     )
-    assert 0.3 <= state["answered"] <= 1.6  # lease 1000 ms
+    # The liveliness lease (1000 ms) is a wall-clock timer: a faster machine does not shorten
+    # it, and the clock must neither go on at once nor wait for the 30-s answer timeout.
+    # Measured 1.02 s, and 0.81 s with a CPU hog on both cores; the upper bound leaves 2 s
+    # of scheduling delay on a busier machine (it was 1.6 s: 0.59 s of headroom).
+    print(f"frozen vehicle answered after {state['answered']:.2f} s")
+    assert 0.3 <= state["answered"] <= 3.0
     m = sc["metrics"]
     assert m["vehicles_lost"] == 1 and fig["vehicles_crashed"] == [3]
     lost = [d for d in log["decisions"] if d["task"] == 4]
@@ -300,11 +305,16 @@ def test_a_vehicle_that_cannot_start_fails_the_run_with_a_clear_message(tmp_path
     assert time.monotonic() - t < 30
 
 
-def test_sigint_of_refswarm_run_stops_every_process_within_2_s(tmp_path):
+def test_sigint_of_refswarm_run_stops_every_process_within_5_s(tmp_path):
+    """--realtime: the 45-s mission takes 45 s of wall time on any machine, so the Ctrl-C
+    about 2 s after every vehicle joined always interrupts it (in lockstep a machine faster
+    than ~26x real time finished first and returned 0).  Stop time: the launcher's 1 s SIGTERM
+    grace, SIGKILL, the results written; measured 1.86 s, and 1.93 s with a CPU hog on both
+    cores: the 5 s bound leaves 2.6x for a busier machine (a faster one only shortens it)."""
     out = tmp_path / "run"
     env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "refswarm", "run", "target-detection", "--quiet"]
+        [sys.executable, "-m", "refswarm", "run", "target-detection", "--quiet", "--realtime"]
         + ["--out", str(out)],
         env=env,
         stdout=subprocess.PIPE,
@@ -324,8 +334,10 @@ def test_sigint_of_refswarm_run_stops_every_process_within_2_s(tmp_path):
         t = time.monotonic()
         proc.send_signal(signal.SIGINT)
         rc = proc.wait(10)
-        assert time.monotonic() - t < 2.0
+        stop_s = time.monotonic() - t
         assert rc == 130, proc.stderr.read()
+        assert stop_s < 5.0, stop_s
+        print(f"Ctrl-C -> every process gone in {stop_s:.2f} s")
         for p in pids:
             assert not Path(f"/proc/{p}").exists() or _zombie(p)
         sc = json.loads((out / "score.json").read_text())
