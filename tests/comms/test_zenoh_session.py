@@ -38,16 +38,25 @@ def test_messages_cross_the_embedded_router_in_order_with_attachments():
 
 
 def test_other_runs_are_not_heard():
+    """Positive controls: run A's own subscriber hears the put (so it went through the router)
+    before run B's publisher sends a control message; run B hears the control and only it."""
     with EmbeddedRouter() as router:
         with (
             ZenohBus("runA", connect=[router.endpoint]) as a,
+            ZenohBus("runA", connect=[router.endpoint]) as a_peer,
             ZenohBus("runB", connect=[router.endpoint]) as b,
+            ZenohBus("runB", connect=[router.endpoint]) as b_peer,
         ):
             inbox = b.subscribe("team/**")
+            heard_a = a_peer.subscribe("team/**")
             time.sleep(0.2)
             a.put("team/1", b"x")
-            time.sleep(0.3)
-            assert inbox.drain() == []
+            assert _wait_for(lambda: len(heard_a._items) >= 1, 5.0)  # delivered within run A
+            b_peer.put("team/2", b"control")
+            assert _wait_for(lambda: len(inbox._items) >= 1, 5.0)  # run B's delivery works
+            time.sleep(0.1)
+            assert [r.payload for r in inbox.drain()] == [b"control"]
+            assert [r.payload for r in heard_a.drain()] == [b"x"]
 
 
 CHILD = textwrap.dedent(
