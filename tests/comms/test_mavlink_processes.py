@@ -10,6 +10,7 @@ import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 from refswarm.comms.mavlink.protocol import (
@@ -75,6 +76,17 @@ def _request_version(cl: Client):
     return cl.collect(1.5, until=lambda m: m.get_type() == "AUTOPILOT_VERSION")
 
 
+def _kernel_drops(addr: tuple[str, int]) -> int:
+    """Datagrams the kernel dropped at the UDP socket bound to ``addr`` (/proc/net/udp)."""
+    ip, port = addr
+    local = "".join(f"{int(b):02X}" for b in reversed(ip.split("."))) + f":{port:04X}"
+    for line in Path("/proc/net/udp").read_text().splitlines()[1:]:
+        f = line.split()
+        if f[1] == local:
+            return int(f[-1])
+    raise AssertionError(f"no UDP socket bound to {addr}")
+
+
 def _garbage(rng: random.Random, valid: bytes) -> bytes:
     kind = rng.randrange(5)
     if kind == 0:  # random bytes
@@ -135,18 +147,26 @@ def test_fuzzing_and_nan_setpoints_leave_the_vehicle_running(sitl_factory, tmp_p
             time.sleep(0.02)
         cl.send(cl.mav.command_long_encode(1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0))
         assert _ack(cl.collect(1.0, until=lambda m: m.get_type() == "COMMAND_ACK"), 176) == [0]
+        drops = _kernel_drops(cl.vehicle)  # what the kernel dropped of the burst
     finally:
         cl.close()
     assert sitl.stop() == 0
     assert "Traceback" not in sitl.stderr and sitl.stderr.strip() == ""
     s = _summary(sitl)
-    # a loaded machine may drop some of the burst in the kernel (the endpoint drains its
-    # socket once per 5 ms control step): most must have been read and parsed
-    assert s["datagrams"] >= 0.9 * n_fuzz + n_nan + 12
-    assert s["bad"] >= 0.8 * n_fuzz
+    # Exact accounting, whatever the load: every datagram sent (2 version requests, the
+    # burst, the NaN setpoints, 10 setpoints, 1 command) was read by the endpoint or dropped
+    # by the kernel (the endpoint drains its socket once per 5 ms control step; a busy
+    # machine drops more of the burst, a faster one fewer).  Measured: 0 dropped, and 5 with
+    # a CPU hog on both cores.
+    sent = 2 + n_fuzz + n_nan + 10 + 1
+    print(f"burst: {s['datagrams']} read, {drops} dropped by the kernel of {sent} sent")
+    assert s["datagrams"] + drops == sent
+    assert drops <= 0.5 * n_fuzz  # the fuzzing did reach the parser
+    received = n_fuzz - drops  # of the burst (the paced traffic is not dropped)
+    assert s["bad"] >= 0.8 * received
     # the fifth kind ends with a full valid packet: each was parsed and accepted on its own
     assert s["rejected"] == n_nan
-    assert s["setpoints"] >= 10 + n_fuzz // 5 * 0.7
+    assert s["setpoints"] >= 10 + received // 5 * 0.7
     # the .tlog is readable by pymavlink's mavlogdump.py
     dump = installed_script("mavlogdump.py", "pymavlink")  # pymavlink: a hard dependency
     assert dump is not None

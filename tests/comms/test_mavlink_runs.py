@@ -293,7 +293,10 @@ def test_mavsdk_commands_vehicle_1_and_mavproxy_routes_all_four(runs, tmp_path):
     lost = [m for m in mine if m.get_type() == "STATUSTEXT" and "lost" in m.text]
     assert lost
     delay = lost[0]._timestamp - max(m._timestamp for m in sps if m._timestamp < lost[0]._timestamp)
-    assert 0.99 < delay < 1.6, delay  # COM_OF_LOSS_T = 1 s (+ load)
+    # COM_OF_LOSS_T = 1 s, a wall-clock timer checked at every 5 ms control step (a faster
+    # machine does not shorten it); 1.02 s measured with a CPU hog on both cores
+    # (test_mavlink_mavsdk.py, the same vehicle code): 0.58 s of scheduling headroom
+    assert 0.99 < delay < 1.6, delay
     # the tracked target (POSITION_TARGET_LOCAL_NED) was the goal in offboard, and is the
     # team reference before: the first ones match telemetry.csv's ref columns
     targets = [m for m in mine if m.get_type() == "POSITION_TARGET_LOCAL_NED"]
