@@ -5,11 +5,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import jsonschema
 import pytest
+import yaml
 from refswarm.missions.build import build
 from refswarm.missions.cli import main
-from refswarm.missions.loader import MissionError, parse
-from refswarm.missions.rundir import bundled
+from refswarm.missions.loader import MissionError, _construct, parse
+from refswarm.missions.rundir import LIBRARY, bundled
 
 GOOD = """\
 name: tiny
@@ -102,6 +104,17 @@ def test_schema_is_json_schema(capsys):
     assert main(["schema"]) == 0
     schema = json.loads(capsys.readouterr().out)
     assert schema["title"] == "Mission" and "team" in schema["properties"]
+    # valid against the meta-schema it declares (Draft 2020-12 when it names none)
+    cls = jsonschema.validators.validator_for(schema, default=jsonschema.Draft202012Validator)
+    cls.check_schema(schema)
+    # and it describes the files: every bundled mission validates (keys read as the loader
+    # reads them: "on" stays a string), a wrongly typed field does not
+    validator = cls(schema)
+    for path in bundled():
+        validator.validate(_construct(yaml.compose(path.read_text()), (), {}))
+    doc = _construct(yaml.compose((LIBRARY / "target-detection.yaml").read_text()), (), {})
+    with pytest.raises(jsonschema.ValidationError, match="duration_s|long"):
+        validator.validate({**doc, "duration_s": "long"})
 
 
 def test_run_writes_the_run_directory(tmp_path):
