@@ -90,6 +90,9 @@ def test_survey_long_loses_a_vehicle_and_keeps_agreeing():
     m = run_bundled("survey-long")[0]["metrics"]
     assert m["vehicles_lost"] == 1 and m["decisions"] == 3
     assert m["bandwidth_saving"] >= 1000
+    # "keeps agreeing": every decision reached every live vehicle, the replicas stayed equal
+    assert m["decisions_undelivered"] == 0
+    assert m["replica_divergence_max_m"] == 0.0 and m["replicas_bit_identical"] is True
 
 
 def test_same_seed_gives_the_same_score():

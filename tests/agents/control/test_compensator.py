@@ -114,6 +114,7 @@ def test_applied_rate_equals_sigma_times_candidate_and_H_of_modified_r():
         xc, x = _random_state(s)
         xc[ctrl.slices["u"]] = RNG.uniform(-1, 1, 3)
         _, out = ctrl.evaluate(0.0, xc, x, RNG.normal(size=3))
+        assert np.array_equal(out["du"], out["sigma"] * out["du_star"])  # (2.72), as named
         assert np.all(np.abs(out["du"]) <= 0.5 + 1e-12)
         # (2.74): du = H(S, r) with the recomputed r
         again = ctrl.evaluate(0.0, xc, x, out["r"])[1]["du_star"]
