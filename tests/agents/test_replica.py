@@ -64,8 +64,16 @@ def test_a_small_discrepancy_never_heals():
 
     a = Replica(plan, 10)
     b = Replica(replace(plan, X0=X0b), 10)
-    a.advance_to(4000)
-    b.advance_to(4000)
-    gap = float(np.max(np.linalg.norm(a.X[:, :2] - b.X[:, :2], axis=1)))
-    assert gap > 1e-3  # spec: a permanent 9.4 mm discrepancy
-    assert np.array_equal(a.digest(), a.digest()) and a.digest() != b.digest()
+    gaps = []
+    for k in range(500, 4001, 500):
+        a.advance_to(k)
+        b.advance_to(k)
+        gaps.append(float(np.max(np.linalg.norm(a.X[:, :2] - b.X[:, :2], axis=1))))
+    # measured: 4.3 mm at 5 s, then 1.936 mm from 20 s on, constant to 1e-9 m (the spec's
+    # 9.4 mm is for its own configuration; this plan settles at 1.94 mm)
+    assert all(1.9e-3 < g < 2.0e-3 for g in gaps[3:])  # from t = 20 s to 40 s
+    assert abs(gaps[-1] - gaps[3]) < 1e-6  # constant: it does not heal
+    # the digest tells the two apart, and an independent replica of the same plan agrees
+    twin = Replica(plan, 10)
+    twin.advance_to(4000)
+    assert twin.digest() == a.digest() and a.digest() != b.digest()

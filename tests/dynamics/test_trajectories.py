@@ -39,15 +39,23 @@ def test_derivatives(name):
         pp, vp, _ = tr(t + h)
         pm, vm, _ = tr(t - h)
         np.testing.assert_allclose(v, (pp - pm) / (2 * h), atol=2e-4)
-        np.testing.assert_allclose(
-            a, (vp - vm) / (2 * h), atol=2e-3 if name != "lawnmower" else 0.5
-        )
+        # (the lawn-mower's joints, where a jumps, fall between these sample times)
+        np.testing.assert_allclose(a, (vp - vm) / (2 * h), atol=2e-3)
 
 
 def test_lawnmower_is_c1_and_at_constant_speed():
     tr = TRAJ["lawnmower"]
     speeds = [np.linalg.norm(tr(t)[1]) for t in np.linspace(0.0, tr._end(), 400)]
     assert np.allclose(speeds, 1.5)
+    # C^1 at every leg/turn joint: p and v continuous, while a jumps by v^2 / r = 0.75
+    cycle, eps = tr._Tleg + tr._Tturn, 1e-9
+    joints = [i * cycle + tr._Tleg for i in range(tr.legs - 1)]
+    joints += [(i + 1) * cycle for i in range(tr.legs - 1)]
+    for tj in joints:
+        (p0, v0, a0), (p1, v1, a1) = tr(tj - eps), tr(tj + eps)
+        assert np.linalg.norm(p1 - p0) <= 2 * eps * 1.5 * (1 + 1e-6) + 1e-12
+        assert np.linalg.norm(v1 - v0) <= 2 * eps * 0.75 * (1 + 1e-6) + 1e-12
+        assert abs(np.linalg.norm(a1 - a0) - 0.75) < 1e-6
 
 
 def test_log_ramp_ends():
