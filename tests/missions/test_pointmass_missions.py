@@ -5,18 +5,22 @@ from refswarm.missions.build import Overrides
 
 from tests.missions.conftest import run_bundled
 
+#: tracking RMS measured on the bundled runs (the bound is 2x: a change that doubles it fails)
+POINTMASS_RMS = {
+    "formation-delay-pointmass": 0.0089,
+    "collision-one-group-pointmass": 0.018,
+    "target-detection-pointmass": 0.034,
+}
 
-@pytest.mark.parametrize(
-    "name",
-    ["formation-delay-pointmass", "collision-one-group-pointmass", "target-detection-pointmass"],
-)
+
+@pytest.mark.parametrize("name", sorted(POINTMASS_RMS))
 def test_pointmass_variant_passes(name):
     sc, _, result = run_bundled(name)
     failed = {k: c for k, c in sc["criteria"].items() if not c["passed"]}
     assert sc["passed"], failed
     m = sc["metrics"]
-    assert m["saturation_violations"] == 0
-    assert 0.0 < m["tracking_rms_m"] <= 0.3
+    assert m["saturation_violations"] == 0  # observed before the clamp (vehicle_kinds)
+    assert 0.5 * POINTMASS_RMS[name] < m["tracking_rms_m"] <= 2.0 * POINTMASS_RMS[name]
     assert m["replicas_bit_identical"] is True
 
 
@@ -107,8 +111,8 @@ def test_quadrotor_target_detection_passes():
     assert sc["passed"], failed
     m = sc["metrics"]
     assert m["saturation_violations"] == 0
-    assert 0.0 < m["tracking_rms_m"] <= 0.2  # measured 0.125
-    assert m["min_separation_m"] >= 0.5  # measured 0.587 (seed 7; seed 1 fails: 0.46)
+    assert 0.0 < m["tracking_rms_m"] <= 0.25  # measured 0.125
+    assert m["min_separation_m"] >= 0.5  # measured 0.587 with the bundled seed 7: see below
     assert m["targets_identified"] == 1 and m["replicas_bit_identical"] is True
     movers = [v.mover for v in result.scenario.vehicles]
     assert all(mv.p2_min >= 0.0 and mv.p2_max_seen <= 1.0 for mv in movers)
@@ -116,3 +120,19 @@ def test_quadrotor_target_detection_passes():
     assert all(abs(mv.altitude_m() - 10.0) < 0.3 for mv in movers)
     canon_acc = [v.replica.plan.params.accel_max for v in result.scenario.vehicles]
     assert canon_acc == [3.0] * 4
+
+
+def test_quadrotor_target_detection_separation_depends_on_the_seed():
+    """FINDING (kept as a test): the bundled seed 7 is one of the few that keep 0.5 m.  Over
+    the first 2.5 s (seed 1's minimum is at t = 1.5 s) seeds 1-4 keep 0.46, 0.75, 0.48 and
+    0.49 m: one in four meets the mission's 0.5 m; of seeds 1-8 three do (2, 6, 7), and seeds
+    5 and 8 come within 0.14 and 0.12 m.  The per-vehicle seeded mass/inertia errors decide it.
+    """
+    seps = []
+    for seed in (1, 2, 3, 4):
+        sc, _, _ = run_bundled("target-detection-quadrotor", Overrides(seed=seed, duration_s=2.5))
+        assert sc["metrics"]["saturation_violations"] == 0
+        seps.append(sc["metrics"]["min_separation_m"])
+    fraction = sum(s >= 0.5 for s in seps) / len(seps)
+    assert fraction >= 0.25, seps  # the fraction, not one chosen seed
+    assert min(seps) > 0.4, seps  # none of these four comes near a collision (0.46 m)

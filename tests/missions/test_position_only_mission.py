@@ -16,7 +16,7 @@ from tests.missions.conftest import run_bundled
 def test_position_only_first_seconds():
     score, _, _ = run_bundled("target-detection-position-only", Overrides(duration_s=8.0))
     c = score["criteria"]
-    assert c["tracking_rms_m"]["value"] <= 0.3
+    assert 0.046 < c["tracking_rms_m"]["value"] <= 0.18  # measured 0.092 (bounds: 0.5x-2x)
     assert c["saturation_violations"]["value"] == 0
     assert c["collisions"]["value"] == 0
     assert c["min_separation_m"]["value"] >= 0.5

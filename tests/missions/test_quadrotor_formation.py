@@ -19,6 +19,7 @@ def test_four_quadrotors_take_off_to_10_m_and_keep_apart():
     assert np.all(np.abs(final[:, 2] - 10.0) < 0.3), final  # up 10 m (team z is Up)
     start = np.array([v.position for v in result.scenario.mission.team.vehicles])
     assert np.all(start[:, 2] == 0.0)  # from the ground
-    # and the formation drifts north-east at the trajectory's 0.2 m/s
+    # and the formation drifts north-east at the trajectory's 0.2 m/s (0.1414 m/s on each
+    # axis): the mean velocity measured 0.1411, 3.2e-4 off; the bound is about 2x that
     vel = np.array([v.mover.velocity() for v in result.scenario.vehicles])
-    assert np.allclose(vel[:, :2].mean(axis=0), [0.14, 0.14], atol=0.08), vel
+    assert np.allclose(vel[:, :2].mean(axis=0), 0.2 / np.sqrt(2.0), rtol=0, atol=7e-4), vel
