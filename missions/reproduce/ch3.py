@@ -259,6 +259,7 @@ def run_circle(horizon: float = 60.0, dt: float | None = None, mass: float = 1.3
     limited = fallback = 0
     rate_max = 0.0
     prev = vehicle.p2.copy()
+    cmd_lo, cmd_hi = float(prev.min()), float(prev.max())
     rows.append(vehicle.state.copy())
     t_s.append(0.0)
     sp_s.append(start_sp.position)
@@ -268,7 +269,10 @@ def run_circle(horizon: float = 60.0, dt: float | None = None, mass: float = 1.3
         info = vehicle.step(circle_setpoint(vehicle.t))
         limited += info.limited
         fallback += info.fallback
-        rate_max = max(rate_max, float(np.abs(info.p2 - prev).max()) / cfg.dt)
+        # observed on the controller's own command, before the clamp that removes round-off
+        cmd = info.p2 if info.p2_commanded is None else info.p2_commanded
+        rate_max = max(rate_max, float(np.abs(cmd - prev).max()) / cfg.dt)
+        cmd_lo, cmd_hi = min(cmd_lo, float(cmd.min())), max(cmd_hi, float(cmd.max()))
         prev = info.p2
         if (k + 1) % every == 0:
             rows.append(vehicle.state.copy())
@@ -286,6 +290,7 @@ def run_circle(horizon: float = 60.0, dt: float | None = None, mass: float = 1.3
         "limited_steps": limited,
         "fallback_steps": fallback,
         "p2_rate_max": rate_max,
+        "p2_commanded_range": (cmd_lo, cmd_hi),
         "dt": cfg.dt,
         "truth": truth,
     }
@@ -317,8 +322,8 @@ def run_position(out_dir: Path) -> dict:
         "horizontal_err_max_m_t_ge_10": float(herr[late].max()),
         "alt_err_max_m_t_ge_10": float(np.abs(z[late, 2] - pd[late, 2]).max()),
         "max_tilt_deg": float(np.degrees(np.abs(z[:, 3:5]).max())),
-        "p2_min": float(p2.min()),
-        "p2_max": float(p2.max()),
+        "p2_min": res["p2_commanded_range"][0],  # every step, the command before the clamp
+        "p2_max": res["p2_commanded_range"][1],
         "p2_bound": lim.p2_max,
         "p2_rate_max_per_s": res["p2_rate_max"],
         "p2_rate_bound_per_s": lim.rate_max,

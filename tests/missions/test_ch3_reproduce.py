@@ -127,7 +127,9 @@ def test_position_circle_with_model_error(position):
     assert np.abs(radius[t >= 10.0] - 5.0).max() < 0.02
     p2 = np.stack([c[f"p2_{k}"] for k in range(1, 5)])
     assert p2.min() >= -1e-9 and p2.max() <= 1.0 + 1e-9
-    # every-step figures (the CSV is sampled at 100 Hz)
+    # every-step figures (the CSV is sampled at 100 Hz) of the controller's own command,
+    # before the clamp to the box (which only removes round-off)
+    assert m["p2_min"] >= -1e-12 and m["p2_max"] <= m["p2_bound"] * (1 + 1e-12)
     assert m["p2_rate_max_per_s"] <= m["p2_rate_bound_per_s"] * (1 + 1e-9)
     # estimates bounded over the 60 s flight
     assert m["theta1_err_fro_max"] < 10.0  # [3.1]
