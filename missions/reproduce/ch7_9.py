@@ -22,15 +22,19 @@ from refswarm.missions.reproduce.registry import Example
 
 R2D = 180.0 / math.pi
 SAMPLE = 0.01
+#: a shorter horizon for every run (None: the printed ones); the test suite sets ~1 s to run
+#: each writer, its CSV and its figure, without the 28-154 s of the printed horizons
+HORIZON_S: float | None = None
 
 
 def _run(setup: S.Setup, label: str) -> tuple[S.Result, dict]:
     start = time.perf_counter()
-    res = S.run(setup, sample=SAMPLE)
+    horizon = setup.horizon if HORIZON_S is None else min(HORIZON_S, setup.horizon)
+    res = S.run(setup, horizon=horizon, sample=SAMPLE)
     info = {
         "label": label,
         "h": setup.h,
-        "horizon": setup.horizon,
+        "horizon": horizon,
         "integrator": "RK4 fixed step",
         "wall_s": round(time.perf_counter() - start, 2),
         "diverged_at": res.diverged,
@@ -39,8 +43,13 @@ def _run(setup: S.Setup, label: str) -> tuple[S.Result, dict]:
     return res, info
 
 
+def _after(t: np.ndarray, t_min: float) -> np.ndarray:
+    """Samples from ``t_min`` on; a run shorter than that (``HORIZON_S``) keeps its last one."""
+    return t >= min(t_min, float(t[-1]))
+
+
 def _sup(a: np.ndarray, t: np.ndarray, t_min: float) -> list[float]:
-    sel = t >= t_min
+    sel = _after(t, t_min)
     if not np.any(sel):
         return []
     return np.max(np.abs(np.atleast_2d(a.T).T[sel]), axis=0).tolist()
@@ -141,11 +150,11 @@ def run_ch7_ex1(out: Path) -> dict:
         "bound_D_measured_eps": b_measured,
         "w2_min_grid": w2_min,
         "eps_sup_t_ge_0p5": eps_sup,
-        "V_max_t_ge_1": float(V[t >= 1].max()),
-        "V_max_t_ge_2": float(V[t >= 2].max()),
+        "V_max_t_ge_1": float(V[_after(t, 1)].max()),
+        "V_max_t_ge_2": float(V[_after(t, 2)].max()),
         "t_enter_D": _first_entry(t, V, b_printed),
-        "x1_err_sup_t_ge_1": float(np.abs(e[t >= 1, 0]).max()),
-        "x2_err_sup_t_ge_1": float(np.abs(e[t >= 1, 1]).max()),
+        "x1_err_sup_t_ge_1": float(np.abs(e[_after(t, 1), 0]).max()),
+        "x2_err_sup_t_ge_1": float(np.abs(e[_after(t, 1), 1]).max()),
         "xhat2_peak": float(L["xhat2"].max()),
         "e2_0": float(L["e2"][0, 0]),
         "e1_range": [float(L["e1"].min()), float(L["e1"].max())],
@@ -191,7 +200,7 @@ def _ex2_metrics(res: S.Result, info: dict) -> dict:
         "x2_err_mod_2pi_sup_t_ge_2": _sup(
             e[:, 2:] - 2 * np.pi * np.round(e[:, 2:] / (2 * np.pi)), t, 2.0
         ),
-        "V_max_t_ge_2": float(L["V"][t >= 2].max()),
+        "V_max_t_ge_2": float(L["V"][_after(t, 2)].max()),
         "omega_range": [L["omega"].min(0).tolist(), L["omega"].max(0).tolist()],
         "x_range": [res.x.min(0).tolist(), res.x.max(0).tolist()],
     }
@@ -246,7 +255,7 @@ def _heli_obs_metrics(res: S.Result, info: dict) -> dict:
     }
     for key in ("V", "Vo"):
         if key in L:
-            m[f"{key}_max_t_ge_2"] = float(L[key][t >= 2].max())
+            m[f"{key}_max_t_ge_2"] = float(L[key][_after(t, 2)].max())
     return m
 
 
@@ -333,7 +342,10 @@ def _ctrl_metrics(res: S.Result, info: dict, t_track, t_obs: float) -> dict:
     m["eps_sup_t_ge_0p5"] = _sup(L["eps"], t, 0.5)
     m["u_min"] = L["u"].min(0).tolist()
     m["u_max"] = L["u"].max(0).tolist()
-    m["u_range_t_ge_0p5"] = [L["u"][t >= 0.5].min(0).tolist(), L["u"][t >= 0.5].max(0).tolist()]
+    m["u_range_t_ge_0p5"] = [
+        L["u"][_after(t, 0.5)].min(0).tolist(),
+        L["u"][_after(t, 0.5)].max(0).tolist(),
+    ]
     m["x_range"] = [res.x.min(0).tolist(), res.x.max(0).tolist()]
     if "xhat2" in L:
         m["xhat2_peak"] = L["xhat2"].max(0).tolist()
@@ -384,7 +396,7 @@ def run_ch8_ex1(out: Path) -> dict:
     }  # fmt: skip
     eps = max(m["runs"]["R1_umax5"]["eps_sup_t_ge_0p5"])
     m["bound_Do_measured_eps"] = 3 * eps**2 * d.lambda_M
-    m["Vo_max_t_ge_2"] = float(r.log["Vo"][r.t >= 2].max())
+    m["Vo_max_t_ge_2"] = float(r.log["Vo"][_after(r.t, 2)].max())
     _ctrl_figure(out, [(r, "Figs 8.2-8.4 (u clipped at 5)")])
     write_metrics(out / "metrics.json", m)
     return m
@@ -426,8 +438,8 @@ def run_ch8_ex3(out: Path) -> dict:
         mm.update({k: (np.array(v) * R2D).tolist() for k, v in _tracking(r, (10.0,)).items()})
         t = r.t
         mm["u_range_t_ge_0p5"] = [
-            r.log["u"][t >= 0.5].min(0).tolist(),
-            r.log["u"][t >= 0.5].max(0).tolist(),
+            r.log["u"][_after(t, 0.5)].min(0).tolist(),
+            r.log["u"][_after(t, 0.5)].max(0).tolist(),
         ]
         runs[i["label"]] = mm
     m = {

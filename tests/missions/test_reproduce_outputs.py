@@ -36,9 +36,8 @@ EXPECTED_COLUMNS = {
 }
 
 
-#: Chapters 7-9 reproductions take 28-154 s each at their printed horizons (their criteria are
-#: tested on shortened horizons in tests/missions/test_reproduce_ch7_9*.py); writing them all here
-#: would take the suite past its 10-minute budget.
+#: Chapters 7-9 reproductions take 28-154 s each at their printed horizons: their writers run
+#: on a 0.05-s horizon in tests/missions/test_reproduce_ch7_9.py (figure, columns, labels).
 WRITTEN_HERE = [n for n in examples() if not n.startswith(("ch7-", "ch8-", "ch9-"))]
 
 
