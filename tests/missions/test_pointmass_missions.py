@@ -115,7 +115,8 @@ def test_quadrotor_target_detection_passes():
     assert m["min_separation_m"] >= 0.5  # measured 0.587 with the bundled seed 7: see below
     assert m["targets_identified"] == 1 and m["replicas_bit_identical"] is True
     movers = [v.mover for v in result.scenario.vehicles]
-    assert all(mv.p2_min >= 0.0 and mv.p2_max_seen <= 1.0 for mv in movers)
+    # the commanded p2, before the clamp: in the box up to round-off (1e-12)
+    assert all(mv.p2_min >= -1e-12 and mv.p2_max_seen <= 1.0 + 1e-12 for mv in movers)
     assert all(mv.p2_rate_max <= 10.0 * (1 + 1e-9) for mv in movers)
     assert all(abs(mv.altitude_m() - 10.0) < 0.3 for mv in movers)
     canon_acc = [v.replica.plan.params.accel_max for v in result.scenario.vehicles]
