@@ -20,11 +20,9 @@ import sys
 import time
 
 import pytest
+import zenoh  # noqa: E402,F401  (a hard dependency: a broken install fails, never skips)
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-pytest.importorskip("zenoh")
-
 from refswarm.comms.zenoh_security import credentials  # noqa: E402
 from refswarm.comms.zenoh_session import EmbeddedRouter, ZenohBus  # noqa: E402
 from refswarm.comms.zenoh_transport import FRAME_BYTES, make_frame  # noqa: E402

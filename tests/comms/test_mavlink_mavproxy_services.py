@@ -14,9 +14,8 @@ import sys
 import threading
 import time
 
-import pytest
 from refswarm.comms.mavlink.parameters import PARAMETERS
-from udp_helpers import free_udp_port, script
+from udp_helpers import free_udp_port, mavproxy_script
 
 WPL = """QGC WPL 110
 0\t1\t0\t16\t0\t0\t0\t0\t47.397742\t8.545594\t488.0\t1
@@ -70,9 +69,7 @@ class Console:
 
 
 def test_mavproxy_param_fetch_wp_load_and_wp_list(sitl_factory, tmp_path):
-    mavproxy = script("mavproxy.py")
-    if mavproxy is None:
-        pytest.skip("MAVProxy not installed (it is in the test extra)")
+    mavproxy = mavproxy_script()  # required under CI, a truthful skip elsewhere
     gcs = free_udp_port()
     sitl = sitl_factory(
         ["--bind", "127.0.0.1:0", "--api-port", "0", "--gcs-port", str(gcs), "--duration", "90"]

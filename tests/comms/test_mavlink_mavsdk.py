@@ -9,8 +9,9 @@ import math
 import time
 
 import pytest
+from udp_helpers import mavsdk_module  # noqa: E402
 
-mavsdk = pytest.importorskip("mavsdk")
+mavsdk = mavsdk_module()  # required under CI, a truthful skip elsewhere
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk  # noqa: E402
 from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
 from mavsdk.asyncio.plugins.offboard import OffboardAsync, PositionNedYaw  # noqa: E402
@@ -119,7 +120,10 @@ def test_mavsdk_reads_telemetry_arms_flies_offboard_and_holds_on_stream_loss(
         elif m.get_type() == "STATUSTEXT" and "lost" in m.text and lost is None:
             lost = m._timestamp
     assert last_sp is not None and lost is not None
-    assert 0.99 < lost - last_sp < 1.5, lost - last_sp  # COM_OF_LOSS_T = 1 s (+ load)
+    # COM_OF_LOSS_T = 1 s, a wall-clock timer (a faster machine does not shorten it), checked
+    # at every 5 ms control step; both times come from the vehicle's own log.  Measured
+    # 1.02 s with a CPU hog on both cores: 0.48 s of scheduling headroom.
+    assert 0.99 < lost - last_sp < 1.5, lost - last_sp
     print(f"MAVSDK: goal reached to {out['dist']:.2f} m in {out['reach_s']:.1f} s; "
           f"stream loss -> hold after {lost - last_sp:.3f} s")  # fmt: skip
     # and it holds where it was (within 0.6 m of the goal over the next second)
@@ -127,5 +131,8 @@ def test_mavsdk_reads_telemetry_arms_flies_offboard_and_holds_on_stream_loss(
     assert held and all(r["mode"] == "hold" for r in held[1:])
     assert max(math.dist((r["x"], r["y"], r["z"]), GOAL) for r in held) < 0.6
     summary = json.loads(sitl.stdout.strip().splitlines()[-1].split("refswarm sitl: ", 1)[1])
-    assert summary["setpoints"] > 50 and summary["rejected"] == 0
+    # MAVSDK streams its offboard setpoint at 20 Hz for at least the flight to the goal: at
+    # least half of that rate arrives on a loaded machine (it was "> 50": 50 under load)
+    assert summary["setpoints"] >= max(10, 10.0 * out["reach_s"]), (summary, out["reach_s"])
+    assert summary["rejected"] == 0
     assert summary["stopped_by"] == "signal"

@@ -19,8 +19,9 @@ import json
 import math
 
 import pytest
+from udp_helpers import mavsdk_module
 
-mavsdk = pytest.importorskip("mavsdk")
+mavsdk = mavsdk_module()  # required under CI, a truthful skip elsewhere
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk  # noqa: E402
 from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
 from mavsdk.asyncio.plugins.mission import MissionAsync, MissionItem, MissionPlan  # noqa: E402

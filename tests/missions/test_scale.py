@@ -10,9 +10,7 @@ import os
 import numpy as np
 import pytest
 import yaml
-
-pytest.importorskip("zenoh")
-
+import zenoh  # noqa: E402,F401  (a hard dependency: a broken install fails, never skips)
 from refswarm.missions.launcher import LaunchOptions, run_processes, start_timeout  # noqa: E402
 from refswarm.missions.scoring import score  # noqa: E402
 
