@@ -29,6 +29,9 @@ from refswarm.comms.messages import (
     Decision,
 )
 
+#: ``lead_ticks`` of a rule whose lead is measured (``lead_s: auto``, see ``DecisionMaker.lead``).
+AUTO_LEAD = -1
+
 EVENTS = {
     "target_detected": EVENT_TARGET_DETECTED,
     "target_reached": EVENT_TARGET_REACHED,
@@ -81,6 +84,7 @@ class DecisionMaker:
     timed: tuple[TimedRule, ...] = ()
     rules: tuple[EventRule, ...] = ()
     lost: set[int] = field(default_factory=set)
+    lead_max: int = 0  # bound of automatic leads (ticks)
     _queue: list[LocalEvent] = field(default_factory=list)
     _done: set[tuple[int, int]] = field(default_factory=set)
     _reached: dict[int, set[int]] = field(default_factory=dict)
@@ -124,13 +128,20 @@ class DecisionMaker:
         """An event to decide on (witnessed here or received as a report)."""
         self._queue.append(ev)
 
-    def decide(self, k: int, replica, seq) -> list[Decision]:
+    def lead(self, rule_lead: int, measured) -> int:
+        """A rule's lead in ticks: fixed, or (``AUTO_LEAD``) ``measured(lead_max)``, the
+        channel's estimate from its ack round trips, bounded by the mission's maximum."""
+        if rule_lead != AUTO_LEAD:
+            return rule_lead
+        return self.lead_max if measured is None else min(self.lead_max, measured(self.lead_max))
+
+    def decide(self, k: int, replica, seq, measured=None) -> list[Decision]:
         """Decisions to issue at tick ``k`` (stamped ``k`` + the rule's lead time)."""
         out: list[Decision] = []
         ids = replica.plan.ids
         for rule in self.timed:
             if rule.tick == k and self.authority(rule.issuer, ids) == self.me:
-                stamp = k + rule.lead_ticks
+                stamp = k + self.lead(rule.lead_ticks, measured)
                 out.append(
                     Decision(self.me, seq(), rule.task, stamp, rule.ref, rule.point, rule.vehicles)
                 )
@@ -140,7 +151,7 @@ class DecisionMaker:
             rule = self.rule_for(ev.event)
             if rule is None:
                 continue
-            stamp = k + rule.lead_ticks
+            stamp = k + self.lead(rule.lead_ticks, measured)
             if ev.event == EVENT_TARGET_DETECTED:
                 if (rule.task, ev.ref) in self._done or _decided(replica, rule.task, ev.ref):
                     continue
@@ -200,6 +211,7 @@ def investigation_issuer(replica, ref: int) -> int | None:
 
 
 __all__ = [
+    "AUTO_LEAD",
     "EVENTS",
     "DecisionMaker",
     "EventRule",

@@ -34,6 +34,7 @@ from refswarm.comms.messages import (
     EVENT_TARGET_DETECTED,
     EVENT_TARGET_REACHED,
     EVENT_VEHICLE_LOST,
+    KIND_REPORT,
     Checksum,
     Decision,
     Report,
@@ -133,6 +134,7 @@ class Vehicle:
         self.issued: list[Decision] = []
         self.reports_sent: list[Report] = []
         self.detected: set[int] = set()
+        self.reported: set[int] = set()  # targets a teammate reported (overheard)
         self.reached: set[int] = set()
         self.alive_peers = set(plan.ids) - {vid}
         self.lost = False
@@ -164,6 +166,10 @@ class Vehicle:
                 if self.decider.lose(ev.vehicle, rep.plan.ids):
                     self._hand_over(old_master, k)
                 self._local(LocalEvent(EVENT_VEHICLE_LOST, ev.vehicle, k, self.id), k)
+        for rep_heard in self.channel.overheard:
+            if rep_heard.event == EVENT_TARGET_DETECTED:
+                self.reported.add(rep_heard.ref)
+        self.channel.overheard.clear()
         for msg in msgs:
             if isinstance(msg, Decision):
                 self._receive_decision(msg, k)
@@ -172,10 +178,14 @@ class Vehicle:
             elif isinstance(msg, Checksum):
                 self._compare_checksum(msg)
         self._sense(k)
-        for dec in self.decider.decide(k, rep, self.channel.next_seq):
+        issued = self.decider.decide(k, rep, self.channel.next_seq, self.channel.lead_ticks)
+        for dec in issued:
             self.issued.append(dec)
             self._receive_decision(dec, k)
-            self.channel.send(dec, k)
+            self.channel.send(dec, k, due=dec.tick)
+        for msg in msgs:  # a decision that acts on a report acknowledges it (it is repaired)
+            if isinstance(msg, Report) and self._answered(msg):
+                self.channel.answer(KIND_REPORT, msg.issuer, msg.seq)
         if self.checksum_period and k > 0 and k % self.checksum_period == 0:
             self.channel.send_unreliable(Checksum(self.id, k, rep.digest()), k)
         self.channel.service(k)
@@ -209,6 +219,10 @@ class Vehicle:
         if status == REPLAYED:
             delta = self.replica.X[self.i] - before
             self.blend.jump(delta[: self.dim], delta[self.dim :])
+        if dec.issuer != self.id:
+            for rep in self.reports_sent:
+                if rep.event != EVENT_VEHICLE_LOST and self._answered(rep):
+                    self.channel.settle(KIND_REPORT, rep.seq)
 
     def _local(self, ev: LocalEvent, k: int) -> None:
         """Route a witnessed event: decide here, or report it to the decision maker."""
@@ -247,7 +261,7 @@ class Vehicle:
             d = float(np.linalg.norm(pos - tg.position[: self.dim]))
             if tg.index not in self.detected and d <= tg.detection_radius:
                 self.detected.add(tg.index)
-                known = any(
+                known = tg.index in self.reported or any(
                     dd.ref == tg.index and dd.task == self.replica.investigate_task
                     for dd in self.replica.log
                 )

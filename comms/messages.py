@@ -12,6 +12,12 @@ Layouts (bytes):
 * Report ``R``:   kind 1 | run 4 | issuer 1 | seq 2 | event 1 | tick 4 | ref 1 | payload | tag 8
 * Ack ``A``:      kind 1 | run 4 | sender 1 | issuer 1 | msg kind 1 | seq 2 | tag 8
 * Checksum ``C``: kind 1 | run 4 | issuer 1 | tick 4 | digest 8 | tag 8
+* Ack set ``K`` (aggregated acknowledgement, docs/reliable-delivery.md): kind 1 | sender 1 |
+  sender's tick mod 2^16 2 | count 1 | count x (issuer 1 | msg kind 1 | seq 2) | tag 8; the
+  run id is not sent but authenticated (the tag covers run 4 + the message)
+* Repair ``P`` (a copy addressed to the vehicles that have not acknowledged): kind 1 |
+  copy's send tick mod 2^16 2 | count 1 | addressee ids (1 each) | the original message
+  without its tag | tag 8 (over the whole repair)
 * State ``S`` (the 10 Hz position broadcast of the bandwidth baseline, never sent):
   kind 1 | run 4 | issuer 1 | tick 4 | position, velocity (dim float32 each) | tag 8
 
@@ -38,6 +44,8 @@ KIND_REPORT = ord("R")
 KIND_ACK = ord("A")
 KIND_CHECKSUM = ord("C")
 KIND_STATE = ord("S")
+KIND_ACKSET = ord("K")
+KIND_REPAIR = ord("P")
 
 EVENT_TARGET_DETECTED = 1
 EVENT_TARGET_REACHED = 2
@@ -52,6 +60,9 @@ _HEAD = struct.Struct("<BIBHBIB")  # kind, run, issuer, seq, task/event, tick, r
 _ACK = struct.Struct("<BIBBBH")
 _CHECK = struct.Struct("<BIBI8s")
 _STATE_HEAD = struct.Struct("<BIBI")
+_ACKSET_HEAD = struct.Struct("<BBHB")  # kind, sender, tick16, count
+_ACK_ENTRY = struct.Struct("<BBH")  # issuer, message kind, seq
+_REPAIR_HEAD = struct.Struct("<BHB")  # kind, tick16, count
 
 
 class MessageError(ValueError):
@@ -137,6 +148,31 @@ class Ack:
 
 
 @dataclass(frozen=True)
+class AckSet:
+    """One acknowledgement of several messages ``(issuer, kind, seq)`` by ``sender``, sent at
+    the sender's tick ``tick`` (carried mod 2^16; :func:`unwrap16` recovers it)."""
+
+    sender: int
+    tick: int
+    entries: tuple[tuple[int, int, int], ...]
+
+
+@dataclass(frozen=True)
+class Repair:
+    """A repair copy of ``inner`` sent at ``tick`` (mod 2^16) for the vehicles ``to`` only."""
+
+    to: tuple[int, ...]
+    tick: int
+    inner: Decision | Report
+
+
+def unwrap16(value: int, near: int) -> int:
+    """The tick congruent to ``value`` mod 2^16 closest to ``near`` (a tick within 327 s)."""
+    base = near - ((near - value) % 65536)
+    return base + 65536 if near - base > 32768 else base
+
+
+@dataclass(frozen=True)
 class Checksum:
     """A quantised digest of the sender's replica state at ``tick`` (a cheap consistency check)."""
 
@@ -198,6 +234,22 @@ class Codec:
             body = _ACK.pack(KIND_ACK, self.run, msg.sender, msg.issuer, msg.kind, msg.seq)
         elif isinstance(msg, Checksum):
             body = _CHECK.pack(KIND_CHECKSUM, self.run, msg.issuer, msg.tick, msg.digest)
+        elif isinstance(msg, AckSet):
+            if not 0 < len(msg.entries) <= 255:
+                raise MessageError("an ack set holds 1 to 255 entries")
+            body = _ACKSET_HEAD.pack(
+                KIND_ACKSET, msg.sender, msg.tick & 0xFFFF, len(msg.entries)
+            ) + b"".join(_ACK_ENTRY.pack(*e) for e in msg.entries)
+            return body + self._tag(struct.pack("<I", self.run) + body)
+        elif isinstance(msg, Repair):
+            if not 0 < len(msg.to) <= 255:
+                raise MessageError("a repair names 1 to 255 addressees")
+            inner = self.encode(msg.inner)[:-TAG_BYTES]
+            body = (
+                _REPAIR_HEAD.pack(KIND_REPAIR, msg.tick & 0xFFFF, len(msg.to))
+                + bytes(msg.to)
+                + inner
+            )
         else:
             raise MessageError(f"cannot encode {type(msg).__name__}")
         return body + self._tag(body)
@@ -207,6 +259,25 @@ class Codec:
         if not isinstance(data, (bytes, bytearray)) or len(data) < 1 + TAG_BYTES:
             raise MessageError("message too short")
         body, tag = bytes(data[:-TAG_BYTES]), bytes(data[-TAG_BYTES:])
+
+        def check() -> None:
+            signed = struct.pack("<I", self.run) + body if body[0] == KIND_ACKSET else body
+            if not hmac.compare_digest(tag, self._tag(signed)):
+                raise AuthenticationError("authentication tag mismatch")
+
+        if body[0] != KIND_REPAIR:
+            return self._body(body, check)
+        if len(body) < _REPAIR_HEAD.size:
+            raise MessageError("repair header truncated")
+        _, tick16, count = _REPAIR_HEAD.unpack_from(body)
+        start = _REPAIR_HEAD.size + count
+        if count == 0 or len(body) <= start or body[start] not in (KIND_DECISION, KIND_REPORT):
+            raise MessageError("bad repair")
+        inner = self._body(body[start:], check)
+        return Repair(tuple(body[_REPAIR_HEAD.size : start]), tick16, inner)
+
+    def _body(self, body: bytes, check):
+        """Parse a message body: header, then ``check()`` (the tag), run id, payload."""
         kind = body[0]
         try:
             if kind in (KIND_DECISION, KIND_REPORT):
@@ -222,16 +293,26 @@ class Codec:
                 if len(body) != _CHECK.size:
                     raise MessageError("bad checksum length")
                 _, run, issuer, tick, digest = _CHECK.unpack(body)
+            elif kind == KIND_ACKSET:
+                _, sender, tick, count = _ACKSET_HEAD.unpack_from(body)
+                run = self.run  # authenticated by the tag (check)
+                if count == 0 or len(body) != _ACKSET_HEAD.size + count * _ACK_ENTRY.size:
+                    raise MessageError("bad ack set length")
+                entries = tuple(
+                    _ACK_ENTRY.unpack_from(body, _ACKSET_HEAD.size + j * _ACK_ENTRY.size)
+                    for j in range(count)
+                )
             else:
                 raise MessageError(f"unknown message kind {kind}")
         except struct.error as exc:
             raise MessageError(str(exc)) from exc
-        if not hmac.compare_digest(tag, self._tag(body)):
-            raise AuthenticationError("authentication tag mismatch")
+        check()
         if run != self.run:
             raise AuthenticationError("message from another run")
         if kind == KIND_ACK:
             return Ack(sender, issuer, mkind, seq)
+        if kind == KIND_ACKSET:
+            return AckSet(sender, tick, entries)
         if kind == KIND_CHECKSUM:
             return Checksum(issuer, tick, digest)
         point, ids = _parse_payload(rest)
@@ -258,6 +339,11 @@ def quantised_digest(X: np.ndarray, quantum: float = 1e-6) -> bytes:
 
 __all__ = [
     "Ack",
+    "AckSet",
+    "KIND_ACKSET",
+    "KIND_REPAIR",
+    "Repair",
+    "unwrap16",
     "AuthenticationError",
     "Checksum",
     "Codec",

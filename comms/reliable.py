@@ -1,42 +1,128 @@
-"""Repair over a lossy link: acknowledgements plus re-broadcast with back-off (spec §4.7).
+"""Repair over a lossy link: aggregated acks, addressed repair, a measured lead (spec §4.7).
 
-A reliable message (a global decision or a local report) is broadcast once, then re-broadcast
-after 1 s, 2 s, 4 s, 4 s, ... until every addressee still present has acknowledged it, or the
-give-up time (the replica history horizon, 30 s by default) has passed, which raises a
-divergence flag.  A receiver acknowledges the first copy at once and a duplicate only if its
-last acknowledgement of that message is at least ``reack_s`` old (its ack may have been
-lost), so a long delay does not multiply acks.  Duplicates are harmless to the replica (the
-log deduplicates on (issuer, sequence)); every copy and every ack is team traffic and is
-counted by the transport.  The layer sits on any :class:`refswarm.comms.transport.Endpoint`, so the
-Zenoh transport reuses it unchanged.
+A reliable message (a global decision or a local report) is broadcast once.  Every further
+copy is a :class:`refswarm.comms.messages.Repair` addressed only to the vehicles that have not
+acknowledged it yet, so the others neither act on it nor answer it
+(docs/reliable-delivery.md):
+
+* a decision stamped ahead of now (a lead, ``due``) gets *early copies* every
+  ``copy_interval`` while a copy can still arrive by its stamp (send tick + the measured
+  one-way latency <= stamp);
+* after that (and for messages without a stamp ahead) a copy is due one retransmission
+  timeout after the previous one, doubling up to ``max_interval``; the first timeout is the
+  measured round trip (``2 x`` the one-way latency estimate + one tick), never less than
+  ``first_retry``.  It gives up at the history horizon (a divergence flag).
+
+A receiver acknowledges every new message it received in a tick with ONE
+:class:`refswarm.comms.messages.AckSet` (aggregated), stamped with its tick; the entry of a
+repeated ack carries the :data:`REACK` flag.  A duplicate is
+answered only when it is a repair addressed to the receiver and sent after the receiver's
+last ack could have reached the issuer (copy tick - last ack tick >= the copy's own one-way
+latency): that copy proves the ack was lost.  Unaddressed and plain duplicates are silent.
+
+The channel measures, from the ticks carried by ack sets and repairs (the time base is
+shared, spec §4.3 rule 1), the one-way link latency and the loss of its copies, and derives
+the lead of ``lead_s: auto`` decisions (:meth:`LatencyEstimator.lead`).
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 from refswarm.comms.messages import (
     KIND_DECISION,
     KIND_REPORT,
     Ack,
+    AckSet,
     AuthenticationError,
     Checksum,
     Codec,
     Decision,
     MessageError,
+    Repair,
     Report,
+    unwrap16,
 )
 from refswarm.comms.transport import Endpoint, Presence
+
+#: Default probability that a receiver misses every early copy (the target of the lead).
+LEAD_MISS = 0.02
+#: Flag on an ack-set entry's kind byte: a repeated ack (the first one was lost).
+REACK = 0x80
+#: Prior of the loss estimate: Beta(2, 4) (mean 1/3) before any copy's fate is known.
+LOSS_PRIOR = (2.0, 4.0)
+
+
+@dataclass
+class LatencyEstimator:
+    """One-way latency and copy loss measured by one vehicle; the lead they imply.
+
+    * latency: the last ``window`` one-way samples (arrival tick - send tick of an ack set,
+      of a repair copy, of a report's first copy); the estimate is their maximum (with 16
+      samples, about the 94th percentile);
+    * loss: when the first ack of a message from vehicle ``v`` arrives, stamped ``a``, the
+      copies sent to ``v`` at ticks ``<= a - min latency`` could have arrived, and one did:
+      ``c - 1`` losses in ``c`` trials.  Estimate: posterior mean with the prior
+      :data:`LOSS_PRIOR` over the last ``window`` outcomes.
+    """
+
+    window: int = 16
+    miss: float = LEAD_MISS
+    latency: deque = field(default_factory=deque)
+    outcomes: deque = field(default_factory=deque)  # (lost, trials)
+
+    def add_latency(self, ticks: int) -> None:
+        self.latency.append(max(1, int(ticks)))
+        while len(self.latency) > self.window:
+            self.latency.popleft()
+
+    def add_outcome(self, lost: int, trials: int) -> None:
+        self.outcomes.append((lost, trials))
+        while len(self.outcomes) > self.window:
+            self.outcomes.popleft()
+
+    @property
+    def one_way(self) -> int | None:
+        return max(self.latency) if self.latency else None
+
+    @property
+    def min_latency(self) -> int:
+        return min(self.latency) if self.latency else 1
+
+    @property
+    def loss(self) -> float:
+        a, b = LOSS_PRIOR
+        lost = sum(x for x, _ in self.outcomes)
+        trials = sum(t for _, t in self.outcomes)
+        return (lost + a) / (trials + a + b)
+
+    def copies(self) -> int:
+        """Copies so that a receiver misses all of them with probability <= ``miss``."""
+        p = min(self.loss, 0.95)
+        return max(1, math.ceil(math.log(self.miss) / math.log(p) - 1e-9))
+
+    def lead(self, copy_interval: int, lead_max: int) -> int:
+        """Lead (ticks) of a decision: one-way latency + (copies - 1) copy intervals, at most
+        ``lead_max``; ``lead_max`` while no latency has been measured."""
+        d = self.one_way
+        if d is None:
+            return lead_max
+        return min(lead_max, d + (self.copies() - 1) * copy_interval + 1)
 
 
 @dataclass
 class _Pending:
-    data: bytes
+    msg: Decision | Report
+    kind: int
     waiting: set[int]
+    copies: list[int]  # send ticks of every copy
     next_tick: int
     interval: int
     deadline: int
+    early: list[int]  # ticks of the early copies still to send
+    acked: set[int] = field(default_factory=set)
 
 
 @dataclass
@@ -48,6 +134,7 @@ class ChannelCounters:
     rejected_replayed: int = 0  # counted by a transport that can tell (the Zenoh frame)
     duplicates: int = 0
     retransmissions: int = 0
+    early_copies: int = 0
     acks_sent: int = 0
     give_ups: int = 0
     lost_peers: list[int] = field(default_factory=list)
@@ -67,6 +154,8 @@ class ReliableChannel:
         max_interval_s: float = 4.0,
         give_up_s: float = 30.0,
         reack_s: float = 2.0,
+        copy_interval_s: float = 0.5,
+        lead_miss: float = LEAD_MISS,
     ) -> None:
         self.ep = endpoint
         self.codec = codec
@@ -76,9 +165,15 @@ class ReliableChannel:
         self._first = max(1, math.ceil(first_retry_s / dt))
         self._max = max(1, math.ceil(max_interval_s / dt))
         self._give_up = max(1, math.ceil(give_up_s / dt))
-        self._reack = max(1, math.ceil(reack_s / dt))
+        self._reack = max(1, math.ceil(reack_s / dt))  # kept for the mission field; see docs
+        self.copy_interval = max(1, math.ceil(copy_interval_s / dt))
         self._pending: dict[tuple[int, int, int], _Pending] = {}
         self._seen: dict[tuple[int, int, int], int] = {}  # key -> tick of my last ack
+        self._acks: list[tuple[int, int, int]] = []
+        self._reacks: set[tuple[int, int, int]] = set()
+        self.estimator = LatencyEstimator(miss=lead_miss)
+        self.overheard: list[Report] = []  # reports to another decision maker, heard anyway
+        self._overheard: set[tuple[int, int]] = set()
         self.counters = ChannelCounters()
         self.seq = 0
 
@@ -86,24 +181,65 @@ class ReliableChannel:
         self.seq = (self.seq + 1) & 0xFFFF
         return self.seq
 
+    def lead_ticks(self, lead_max: int) -> int:
+        """The lead of an automatic-lead decision issued now (see :class:`LatencyEstimator`)."""
+        return self.estimator.lead(self.copy_interval, lead_max)
+
     # ---------------------------------------------------------------- sending
-    def send(self, msg: Decision | Report, tick: int, to: set[int] | None = None) -> bytes:
-        """Broadcast ``msg`` and keep repairing it until ``to`` (default: all) acknowledge."""
+    def send(
+        self,
+        msg: Decision | Report,
+        tick: int,
+        to: set[int] | None = None,
+        due: int | None = None,
+    ) -> bytes:
+        """Broadcast ``msg`` and repair it until ``to`` (default: all) acknowledge.
+
+        ``due``: the tick by which receivers should hold it (a decision's stamp ahead).
+        """
         data = self.codec.encode(msg)
         kind = KIND_DECISION if isinstance(msg, Decision) else KIND_REPORT
         waiting = (set(to) if to is not None else set(self.members)) & self.members
         self.ep.publish(data, tick)
         if waiting:
+            early = self._early_schedule(tick, due)
+            rto = self._rto()
             self._pending[(kind, msg.issuer, msg.seq)] = _Pending(
-                data, waiting, tick + self._first, self._first, tick + self._give_up
+                msg,
+                kind,
+                waiting,
+                [tick],
+                early[0] if early else tick + rto,
+                rto,
+                tick + self._give_up,
+                early,
             )
         return data
+
+    def _early_schedule(self, tick: int, due: int | None) -> list[int]:
+        """Ticks of the early copies of a message due at ``due``: ``copies() - 1`` of them,
+        evenly spread (at least ``copy_interval`` apart) over the window in which a copy can
+        still arrive by ``due`` (send tick + measured one-way latency <= due)."""
+        if due is None:
+            return []
+        window = due - (self.estimator.one_way or 1) - tick
+        n = min(self.estimator.copies() - 1, window // self.copy_interval)
+        if n <= 0:
+            return []
+        gap = window // n
+        return [tick + gap * (j + 1) for j in range(n)]
 
     def send_unreliable(self, msg: Checksum, tick: int) -> None:
         self.ep.publish(self.codec.encode(msg), tick)
 
+    def _rto(self) -> int:
+        d = self.estimator.one_way
+        return self._first if d is None else 2 * d + 2
+
     def service(self, tick: int) -> None:
-        """Re-broadcast what is due (call once per tick, after :meth:`poll`)."""
+        """Send the acks of this tick (one ack set) and the copies that are due (call once per
+        tick, after :meth:`poll`)."""
+        self._flush_acks(tick)
         for key in list(self._pending):
             p = self._pending[key]
             p.waiting &= self.members
@@ -114,11 +250,30 @@ class ReliableChannel:
                 self.counters.give_ups += 1
                 del self._pending[key]
                 continue
-            if tick >= p.next_tick:
-                self.ep.publish(p.data, tick)
+            if tick < p.next_tick:
+                continue
+            rep = Repair(tuple(sorted(p.waiting)), tick, p.msg)
+            self.ep.publish(self.codec.encode(rep), tick)
+            p.copies.append(tick)
+            if p.early and tick >= p.early[0]:
+                p.early.pop(0)
+                self.counters.early_copies += 1
+            else:
                 self.counters.retransmissions += 1
                 p.interval = min(2 * p.interval, self._max)
-                p.next_tick = tick + p.interval
+            # next: an early copy if one is left, else a timeout after the last copy
+            p.next_tick = p.early[0] if p.early else tick + max(p.interval, self._rto())
+
+    def settle(self, kind: int, seq: int) -> None:
+        """My message ``(kind, seq)`` was answered (a decision that acts on a report): it is
+        acknowledged implicitly, stop repairing it."""
+        self._pending.pop((kind, self.me, seq), None)
+
+    def answer(self, kind: int, issuer: int, seq: int) -> None:
+        """I answer message ``(kind, issuer, seq)`` with a decision: it carries the ack."""
+        key = (kind, issuer, seq)
+        if key in self._acks:
+            self._acks.remove(key)
 
     @property
     def unacknowledged(self) -> int:
@@ -126,7 +281,8 @@ class ReliableChannel:
 
     # ---------------------------------------------------------------- receiving
     def poll(self, tick: int, accept_reports: bool = True) -> tuple[list, list[Presence]]:
-        """Messages that arrived by ``tick`` (each delivered once) and presence changes."""
+        """Messages that arrived by ``tick`` (each delivered once) and presence changes;
+        the acks they call for leave in one ack set at the next :meth:`service`."""
         presence = self.ep.presence(tick)
         for ev in presence:
             if not ev.alive and ev.vehicle in self.members:
@@ -142,37 +298,84 @@ class ReliableChannel:
             except MessageError:
                 self.counters.rejected_malformed += 1
                 continue
+            if isinstance(msg, AckSet):
+                self._on_acks(msg, tick)
+                continue
             if isinstance(msg, Ack):
-                if msg.sender == self.me:
-                    continue
                 p = self._pending.get((msg.kind, msg.issuer, msg.seq))
-                if p is not None:
+                if p is not None and msg.sender != self.me:
                     p.waiting.discard(msg.sender)
                 continue
             if isinstance(msg, Checksum):
                 out.append(msg)
                 continue
+            copy_tick = None
+            if isinstance(msg, Repair):
+                if self.me not in msg.to:
+                    continue  # a copy for the vehicles that have not acknowledged
+                copy_tick = unwrap16(msg.tick, tick)
+                self.estimator.add_latency(tick - copy_tick)
+                msg = msg.inner
             if msg.issuer == self.me:
                 continue
             kind = KIND_DECISION if isinstance(msg, Decision) else KIND_REPORT
             if kind == KIND_REPORT and (msg.vehicles and self.me not in msg.vehicles):
-                continue  # a report addressed to another decision maker
+                if msg.key not in self._overheard:  # addressed to another decision maker
+                    self._overheard.add(msg.key)
+                    self.overheard.append(msg)
+                continue
             key = (kind, msg.issuer, msg.seq)
             last = self._seen.get(key)
             if last is None:
+                if kind == KIND_REPORT and copy_tick is None:
+                    self.estimator.add_latency(tick - msg.tick)  # a report's first copy
                 out.append(msg)
                 self._ack(key, tick)
             else:
                 self.counters.duplicates += 1
-                if tick - last >= self._reack:
-                    self._ack(key, tick)
+                if copy_tick is not None and copy_tick - last >= tick - copy_tick:
+                    self._ack(key, tick, again=True)  # sent after my ack should have come
         return out, presence
 
-    def _ack(self, key: tuple[int, int, int], tick: int) -> None:
-        kind, issuer, seq = key
-        self.ep.publish(self.codec.encode(Ack(self.me, issuer, kind, seq)), tick)
+    def _on_acks(self, msg: AckSet, tick: int) -> None:
+        if msg.sender == self.me:
+            return
+        sent = unwrap16(msg.tick, tick)
+        self.estimator.add_latency(tick - sent)
+        for issuer, flagged, seq in msg.entries:
+            if issuer != self.me:
+                continue
+            p = self._pending.get((flagged & ~REACK, issuer, seq))
+            if p is None or msg.sender in p.acked:
+                continue
+            p.acked.add(msg.sender)
+            p.waiting.discard(msg.sender)
+            if flagged & REACK:
+                continue  # the receiver held it earlier: says nothing about the copies' fate
+            could = [s for s in p.copies if s + self.estimator.min_latency <= sent]
+            if could:
+                self.estimator.add_outcome(len(could) - 1, len(could))
+
+    def _ack(self, key: tuple[int, int, int], tick: int, again: bool = False) -> None:
+        if key not in self._acks:
+            self._acks.append(key)
+        if again:
+            self._reacks.add(key)
         self._seen[key] = tick
+
+    def _flush_acks(self, tick: int) -> None:
+        if not self._acks:
+            return
+        entries = tuple(
+            (issuer, kind | (REACK if (kind, issuer, seq) in self._reacks else 0), seq)
+            for kind, issuer, seq in self._acks[:255]
+        )
+        self._acks = self._acks[255:]
+        self._reacks.clear()
+        self.ep.publish(self.codec.encode(AckSet(self.me, tick, entries)), tick)
         self.counters.acks_sent += 1
+        if self._acks:
+            self._flush_acks(tick)
 
 
-__all__ = ["ChannelCounters", "ReliableChannel"]
+__all__ = ["ChannelCounters", "LatencyEstimator", "ReliableChannel"]

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import refswarm.agents.auv_kind  # noqa: F401  (registers the "auv" vehicle kind)
-from refswarm.agents.decisions import EVENTS, DecisionMaker, EventRule, TimedRule
+from refswarm.agents.decisions import AUTO_LEAD, EVENTS, DecisionMaker, EventRule, TimedRule
 from refswarm.agents.plan import Action, TaskDef, TeamPlan
 from refswarm.agents.replica import Replica
 from refswarm.agents.vehicle import Target, Vehicle
@@ -404,7 +404,9 @@ def build(
         for j, v in enumerate(rule.vehicles):
             if v not in ids:
                 raise b.err(loc + ("vehicles", j), f"no vehicle with id {v}")
-        lead = int(math.ceil(rule.lead_s / dt - 1e-9))
+        lead = (
+            AUTO_LEAD if rule.lead_s == "auto" else int(math.ceil(rule.lead_s / dt - 1e-9))
+        )
         if rule.at_s is not None:
             issuer = rule.issuer or master
             if issuer not in ids:
@@ -516,6 +518,8 @@ def build(
             max_interval_s=L.max_retry_interval_s,
             give_up_s=m.history_s,
             reack_s=L.reack_s,
+            copy_interval_s=L.copy_interval_s,
+            lead_miss=m.decision_making.lead_miss,
         )
         decider = DecisionMaker(
             v.id,
@@ -523,6 +527,7 @@ def build(
             master,
             tuple(timed),  # all: a successor takes over a lost issuer's rules
             tuple(rules),
+            lead_max=int(math.ceil(m.decision_making.lead_max_s / dt - 1e-9)),
         )
         team_vehicles.append(
             Vehicle(

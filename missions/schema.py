@@ -142,12 +142,27 @@ class RuleSpec(_M):
     on: Literal["target_detected", "target_reached", "vehicle_lost"] | None = None
     select: int = Field(0, ge=0, description="send the N vehicles closest to the point")
     vehicles: list[int] = Field(default_factory=list)
-    lead_s: float = Field(0.0, ge=0, description="stamp the decision this far in the future")
+    lead_s: Annotated[float, Field(ge=0)] | Literal["auto"] = Field(
+        0.0,
+        description="stamp the decision this far in the future (s), or 'auto': the lead the "
+        "issuer measures from its acknowledgements (one-way latency + the early copies the "
+        "measured loss needs), at most decision_making.lead_max_s (docs/reliable-delivery.md)",
+    )
 
 
 class DecisionSpec(_M):
     mode: Literal["centralized", "decentralized"] = "centralized"
     master: int | None = None
+    lead_max_s: float = Field(
+        6.0, gt=0, description="bound of 'lead_s: auto' (and the lead before any measurement)"
+    )
+    lead_miss: float = Field(
+        0.02,
+        gt=0,
+        lt=1,
+        description="'lead_s: auto' sends enough early copies that a receiver misses them all "
+        "with at most this probability at the measured loss",
+    )
 
 
 class TargetSpec(_M):
@@ -182,6 +197,9 @@ class LinkSpec(_M):
     retry_s: float = Field(1.0, gt=0, description="first re-broadcast after this long")
     max_retry_interval_s: float = Field(4.0, gt=0)
     reack_s: float = Field(2.0, gt=0)
+    copy_interval_s: float = Field(
+        0.5, gt=0, description="spacing of the early copies of a decision stamped ahead"
+    )
 
 
 class FailureSpec(_M):

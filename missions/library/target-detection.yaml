@@ -41,8 +41,8 @@ tasks:
     actions:
       - {vehicles: payload, deactivate: true}
 rules:
-  - {on: target_detected, task: 2, select: 2}
-  - {on: target_reached, task: 3}
+  - {on: target_detected, task: 2, select: 2, lead_s: auto}
+  - {on: target_reached, task: 3, lead_s: auto}
   - {on: vehicle_lost, task: 4}
 link:
   delay_s: 0.5
