@@ -1,10 +1,18 @@
 """Link impairment applied at the receiving end, in simulated time (DESIGN.md, spec §4.7).
 
 Each directed link ``(src, dst)`` has a fixed delay, a jitter (uniform in ``[0, jitter]``
-added to the delay) and a loss process: Bernoulli (independent drops with probability ``p``)
-or Gilbert-Elliott (a two-state Markov chain Good/Bad with per-state drop probabilities,
-giving bursts).  Every draw comes from a generator seeded by
-``(mission seed, src, dst, n)`` where ``n`` counts the messages seen on that link, so the
+added to the delay) and a loss process:
+
+* ``bernoulli``: independent drops with probability ``p``;
+* ``gilbert``: Gilbert-Elliott stepped *per message* (a two-state Markov chain Good/Bad with
+  transition probabilities ``p_gb``, ``p_bg`` per message and per-state drop probabilities);
+* ``gilbert_time``: Gilbert-Elliott in *simulated time*: the link alternates Good and Bad
+  periods of exponential length with means ``gap_s`` and ``burst_s`` seconds, whatever the
+  traffic, so a burst swallows every copy sent during it (docs/reliable-delivery.md).
+
+A partition schedule (:class:`Cut`) drops every message sent on a cut link during its window.
+Every draw comes from a generator seeded by ``(mission seed, src, dst, n)`` where ``n`` counts
+the messages seen on that link (the time-based chain by ``(seed, src, dst, period)``), so the
 outcome depends only on the mission seed and the message order on the link.
 
 A message sent at tick ``k`` arrives at ``k + max(1, ceil(delay / dt))``: at least one tick, so
@@ -13,6 +21,7 @@ delivery never depends on the order in which vehicles are stepped within a tick.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -21,7 +30,8 @@ import numpy as np
 
 @dataclass(frozen=True)
 class LossModel:
-    """``kind`` "none", "bernoulli" (``p``) or "gilbert" (``p_gb``, ``p_bg``, ``loss_good``, ``loss_bad``)."""
+    """``kind`` "none", "bernoulli" (``p``), "gilbert" (``p_gb``, ``p_bg``, ``loss_good``,
+    ``loss_bad``) or "gilbert_time" (``loss_good``, ``loss_bad``, ``burst_s``, ``gap_s``)."""
 
     kind: str = "none"
     p: float = 0.0
@@ -29,14 +39,18 @@ class LossModel:
     p_bg: float = 1.0
     loss_good: float = 0.0
     loss_bad: float = 1.0
+    burst_s: float = 1.0
+    gap_s: float = 10.0
 
     def __post_init__(self) -> None:
-        if self.kind not in ("none", "bernoulli", "gilbert"):
+        if self.kind not in ("none", "bernoulli", "gilbert", "gilbert_time"):
             raise ValueError(f"unknown loss model {self.kind!r}")
         for name in ("p", "p_gb", "p_bg", "loss_good", "loss_bad"):
             v = getattr(self, name)
             if not 0.0 <= v <= 1.0:
                 raise ValueError(f"loss {name} must be in [0, 1], got {v}")
+        if not (self.burst_s > 0 and self.gap_s > 0):
+            raise ValueError("burst_s and gap_s must be positive")
 
     @property
     def mean_loss(self) -> float:
@@ -47,7 +61,68 @@ class LossModel:
             tot = self.p_gb + self.p_bg
             pi_bad = self.p_gb / tot if tot > 0 else 0.0
             return (1 - pi_bad) * self.loss_good + pi_bad * self.loss_bad
+        if self.kind == "gilbert_time":
+            pi_bad = self.burst_s / (self.burst_s + self.gap_s)
+            return (1 - pi_bad) * self.loss_good + pi_bad * self.loss_bad
         return 0.0
+
+
+def parse_loss(text: str) -> LossModel:
+    """The ``--loss`` syntax (docs/reliable-delivery.md):
+
+    * ``P``: Bernoulli loss with probability P (``0`` is no loss);
+    * ``ge:GOOD,BAD,BURST,GAP``: Gilbert-Elliott in simulated time, drop probability GOOD in
+      the Good state and BAD in bursts, mean burst and gap durations in seconds (a trailing
+      ``s`` is allowed), e.g. ``ge:0.05,0.9,2s,10s``;
+    * ``gm:P_GB,P_BG,GOOD,BAD``: Gilbert-Elliott stepped per message.
+
+    Raises ValueError with a one-line reason.
+    """
+    text = text.strip()
+    head, _, rest = text.partition(":")
+    try:
+        if not rest:
+            p = float(text)
+            if not 0.0 <= p <= 1.0:
+                raise ValueError(f"loss probability must be in [0, 1], got {p}")
+            return LossModel("bernoulli", p=p) if p > 0 else LossModel()
+        parts = [x.strip() for x in rest.split(",")]
+        if head == "ge" and len(parts) == 4:
+            g, b, burst, gap = parts
+            return LossModel(
+                "gilbert_time",
+                loss_good=float(g),
+                loss_bad=float(b),
+                burst_s=float(burst.removesuffix("s")),
+                gap_s=float(gap.removesuffix("s")),
+            )
+        if head == "gm" and len(parts) == 4:
+            a, b, g, bad = (float(x) for x in parts)
+            return LossModel("gilbert", p_gb=a, p_bg=b, loss_good=g, loss_bad=bad)
+    except ValueError as exc:
+        raise ValueError(f"bad loss {text!r}: {exc}") from None
+    raise ValueError(
+        f"bad loss {text!r}: use P, ge:GOOD,BAD,BURST_S,GAP_S or gm:P_GB,P_BG,GOOD,BAD"
+    )
+
+
+@dataclass(frozen=True)
+class Cut:
+    """A partition: from ``t0_s`` to ``t1_s`` nothing sent by a vehicle of ``a`` reaches one of
+    ``b`` (and, unless ``one_way``, nothing from ``b`` reaches ``a``)."""
+
+    t0_s: float
+    t1_s: float
+    a: frozenset[int]
+    b: frozenset[int]
+    one_way: bool = False
+
+    def cuts(self, src: int, dst: int, t: float) -> bool:
+        if not self.t0_s <= t < self.t1_s:
+            return False
+        if src in self.a and dst in self.b:
+            return True
+        return not self.one_way and src in self.b and dst in self.a
 
 
 @dataclass(frozen=True)
@@ -75,6 +150,19 @@ class LinkState:
         self.bad = False
         self.dropped = 0
         self.delivered = 0
+        self.cuts: tuple[Cut, ...] = ()
+        self._periods: list[float] = []  # ends of alternating Good, Bad, Good, ... periods (s)
+
+    def bad_at(self, t: float) -> bool:
+        """Time-based Gilbert-Elliott state at ``t`` s (the chain starts Good at 0)."""
+        loss = self.params.loss
+        ends = self._periods
+        while not ends or ends[-1] <= t:
+            j = len(ends)
+            rng = np.random.default_rng([self.seed, self.src, self.dst, 0x6E, j])
+            mean = loss.gap_s if j % 2 == 0 else loss.burst_s
+            ends.append((ends[-1] if ends else 0.0) + float(rng.exponential(mean)))
+        return bisect.bisect_right(ends, t) % 2 == 1
 
     def arrival(self, send_tick: int) -> int | None:
         """Arrival tick of the next message on this link, or None if it is lost."""
@@ -83,7 +171,14 @@ class LinkState:
         self.count += 1
         u_state, u_loss, u_jit = rng.random(3)
         loss = p.loss
-        if loss.kind == "gilbert":
+        t = send_tick * self.dt
+        if any(c.cuts(self.src, self.dst, t) for c in self.cuts):
+            self.dropped += 1
+            return None
+        if loss.kind == "gilbert_time":
+            self.bad = self.bad_at(t)
+            drop = u_loss < (loss.loss_bad if self.bad else loss.loss_good)
+        elif loss.kind == "gilbert":
             self.bad = (u_state >= loss.p_bg) if self.bad else (u_state < loss.p_gb)
             drop = u_loss < (loss.loss_bad if self.bad else loss.loss_good)
         elif loss.kind == "bernoulli":
@@ -107,11 +202,13 @@ class LinkModel:
         seed: int,
         dt: float,
         overrides: dict[tuple[int, int], LinkParameters] | None = None,
+        cuts: tuple[Cut, ...] = (),
     ) -> None:
         self.default = default
         self.seed = seed
         self.dt = dt
         self.overrides = dict(overrides or {})
+        self.cuts = tuple(cuts)
         self._links: dict[tuple[int, int], LinkState] = {}
 
     def link(self, src: int, dst: int) -> LinkState:
@@ -119,6 +216,7 @@ class LinkModel:
         st = self._links.get(key)
         if st is None:
             st = LinkState(self.overrides.get(key, self.default), self.seed, src, dst, self.dt)
+            st.cuts = self.cuts
             self._links[key] = st
         return st
 
@@ -130,4 +228,4 @@ class LinkModel:
         return sum(s.dropped for s in self._links.values())
 
 
-__all__ = ["LinkModel", "LinkParameters", "LinkState", "LossModel"]
+__all__ = ["Cut", "LinkModel", "LinkParameters", "LinkState", "LossModel", "parse_loss"]

@@ -18,7 +18,7 @@ from refswarm.agents.replica import Replica
 from refswarm.agents.vehicle import Target, Vehicle
 from refswarm.agents.vehicle_kinds import POINTMASS_DEFAULTS, VEHICLE_KINDS, make_mover
 from refswarm.comms.inproc import InProcTransport
-from refswarm.comms.link import LinkModel, LinkParameters, LossModel
+from refswarm.comms.link import Cut, LinkModel, LinkParameters, LossModel, parse_loss
 from refswarm.comms.messages import Codec, run_key, run_tag
 from refswarm.comms.reliable import ReliableChannel
 from refswarm.dynamics.team_reference import ReferenceParameters
@@ -43,7 +43,7 @@ class Overrides:
     seed: int | None = None
     delay_s: float | None = None
     jitter_s: float | None = None
-    loss: float | None = None
+    loss: float | str | None = None  # a probability or the --loss text (parse_loss)
     duration_s: float | None = None
 
     @classmethod
@@ -171,6 +171,8 @@ def _loss(spec: LossSpec) -> LossModel:
         p_bg=spec.p_bg,
         loss_good=spec.loss_good,
         loss_bad=spec.loss_bad,
+        burst_s=spec.burst_s,
+        gap_s=spec.gap_s,
     )
 
 
@@ -435,7 +437,7 @@ def build(
             jitter = ov.jitter_s
         lm = _loss(loss)
         if ov.loss is not None:
-            lm = LossModel("bernoulli", p=float(ov.loss)) if ov.loss > 0 else LossModel()
+            lm = parse_loss(str(ov.loss))
         return LinkParameters(delay, jitter, lm)
 
     default = link_params(L.delay_s, L.jitter_s, L.loss)
@@ -454,7 +456,16 @@ def build(
             for t in o.to:
                 if s != t:
                     overrides[(s, t)] = lp
-    links = LinkModel(default, seed, dt, overrides)
+    cuts = []
+    for pi, pt in enumerate(L.partitions):
+        for key in ("a", "b"):
+            for j, v in enumerate(getattr(pt, key)):
+                if v not in ids:
+                    raise b.err(("link", "partitions", pi, key, j), f"no vehicle with id {v}")
+        if pt.to_s <= pt.from_s:
+            raise b.err(("link", "partitions", pi, "to_s"), "to_s must be after from_s")
+        cuts.append(Cut(pt.from_s, pt.to_s, frozenset(pt.a), frozenset(pt.b), pt.one_way))
+    links = LinkModel(default, seed, dt, overrides, tuple(cuts))
     if transport is None:
         transport = InProcTransport(links)
     elif hasattr(transport, "attach_links"):

@@ -15,6 +15,24 @@ from pathlib import Path
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 
 
+LOSS_HELP = (
+    "loss on every link: P (Bernoulli probability), ge:GOOD,BAD,BURST_S,GAP_S (Gilbert-Elliott "
+    "in simulated time: drop probabilities in the Good and Bad states, mean burst and gap "
+    "durations in s, e.g. ge:0.05,0.9,2s,10s) or gm:P_GB,P_BG,GOOD,BAD (per message)"
+)
+
+
+def loss_error(text: str) -> str | None:
+    """Why a ``--loss`` value is invalid (None if it is valid)."""
+    from refswarm.comms.link import parse_loss
+
+    try:
+        parse_loss(text)
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from refswarm.missions.reproduce.registry import examples, reproduce
 
@@ -73,8 +91,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if val is not None and not val >= 0:
             print(f"refswarm run: --{name} must be non-negative", file=sys.stderr)
             return EXIT_BAD_INPUT
-    if args.loss is not None and not 0.0 <= args.loss <= 1.0:
-        print("refswarm run: --loss must be in [0, 1]", file=sys.stderr)
+    if args.loss is not None and (err := loss_error(args.loss)):
+        print(f"refswarm run: --loss: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
     ov = Overrides.from_args(args)
     path = resolve(args.mission)
@@ -425,7 +443,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, help="override the mission seed")
     run.add_argument("--delay", type=float, help="override the link delay (s), every link")
     run.add_argument("--jitter", type=float, help="override the link jitter (s), every link")
-    run.add_argument("--loss", type=float, help="Bernoulli loss probability on every link")
+    run.add_argument("--loss", help=LOSS_HELP)
     run.add_argument("--duration", type=float, help="override the mission duration (s)")
     run.add_argument(
         "--transport",
@@ -469,7 +487,7 @@ def build_parser() -> argparse.ArgumentParser:
     veh.add_argument("--seed", type=int)
     veh.add_argument("--delay", type=float)
     veh.add_argument("--jitter", type=float)
-    veh.add_argument("--loss", type=float)
+    veh.add_argument("--loss")
     veh.add_argument("--duration", type=float)
     veh.add_argument("--realtime", action="store_true")
     add_vehicle_arguments(veh)

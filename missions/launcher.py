@@ -107,7 +107,7 @@ def vehicle_command(
         ("--duration", ov.duration_s),
     ):
         if val is not None:
-            cmd += [flag, repr(val)]
+            cmd += [flag, val if isinstance(val, str) else repr(val)]
     if realtime:
         cmd.append("--realtime")
     return cmd

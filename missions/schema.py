@@ -173,12 +173,29 @@ class TargetSpec(_M):
 
 
 class LossSpec(_M):
-    model: Literal["none", "bernoulli", "gilbert"] = "none"
+    model: Literal["none", "bernoulli", "gilbert", "gilbert_time"] = Field(
+        "none",
+        description="gilbert: Gilbert-Elliott stepped per message (p_gb, p_bg); gilbert_time: "
+        "Good/Bad periods in simulated time (mean burst_s, gap_s)",
+    )
     p: float = Field(0.0, ge=0, le=1)
     p_gb: float = Field(0.0, ge=0, le=1)
     p_bg: float = Field(1.0, ge=0, le=1)
     loss_good: float = Field(0.0, ge=0, le=1)
     loss_bad: float = Field(1.0, ge=0, le=1)
+    burst_s: float = Field(1.0, gt=0, description="gilbert_time: mean burst (Bad) duration, s")
+    gap_s: float = Field(10.0, gt=0, description="gilbert_time: mean gap (Good) duration, s")
+
+
+class PartitionSpec(_M):
+    """From ``from_s`` to ``to_s`` the vehicles of ``a`` and ``b`` cannot hear each other
+    (``one_way``: only messages from ``a`` to ``b`` are cut)."""
+
+    from_s: float = Field(ge=0)
+    to_s: float = Field(gt=0)
+    a: list[int] = Field(min_length=1)
+    b: list[int] = Field(min_length=1)
+    one_way: bool = False
 
 
 class LinkOverride(_M):
@@ -197,6 +214,7 @@ class LinkSpec(_M):
     retry_s: float = Field(1.0, gt=0, description="first re-broadcast after this long")
     max_retry_interval_s: float = Field(4.0, gt=0)
     reack_s: float = Field(2.0, gt=0)
+    partitions: list[PartitionSpec] = Field(default_factory=list)
     copy_interval_s: float = Field(
         0.5, gt=0, description="spacing of the early copies of a decision stamped ahead"
     )

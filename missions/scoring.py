@@ -60,6 +60,9 @@ EXTRA_KEYS = (
     "repair_give_ups",
     "checksum_mismatches",
     "min_separation_t_s",
+    "decision_lead_max_s",
+    "decisions_applied_on_time",
+    "decisions_applied_by_replay",
 )
 WALL_CLOCK_KEYS = ("wall_s", "realtime_factor")
 BASELINE_RATE_HZ = 10.0
@@ -158,6 +161,9 @@ def compute_metrics(result: RunResult) -> tuple[dict, dict]:
     # ---- decisions: delivery and latency
     undelivered = 0
     latency = 0.0
+    lead_max = 0.0
+    on_time_total = 0
+    replayed_total = 0
     apply_log = []
     for dec in decisions:
         entry = {
@@ -170,6 +176,9 @@ def compute_metrics(result: RunResult) -> tuple[dict, dict]:
             "sent_s": None,
             "point": list(dec.point) if dec.point is not None else None,
             "vehicles": list(dec.vehicles),
+            "lead_s": None,
+            "on_time": 0,
+            "replayed": 0,
             "applied": {},
         }
         for v in vs:
@@ -185,8 +194,18 @@ def compute_metrics(result: RunResult) -> tuple[dict, dict]:
                 }
                 if v.id != dec.issuer:
                     latency = max(latency, (first.received - dec.tick) * dt)
+                    # on time: held before its stamp took effect (no rewind needed)
+                    if first.received <= dec.tick:
+                        entry["on_time"] += 1
+                    else:
+                        entry["replayed"] += 1
             elif not v.lost:
                 undelivered += 1
+        if entry["sent_s"] is not None:
+            entry["lead_s"] = dec.tick * dt - entry["sent_s"]
+            lead_max = max(lead_max, entry["lead_s"])
+        on_time_total += entry["on_time"]
+        replayed_total += entry["replayed"]
         apply_log.append(entry)
     # ---- traffic
     stats = scn.transport.stats
@@ -254,6 +273,9 @@ def compute_metrics(result: RunResult) -> tuple[dict, dict]:
         "repair_give_ups": sum(c.give_ups for c in chan),
         "checksum_mismatches": sum(v.checksum_mismatches for v in vs),
         "min_separation_t_s": mon.min_sep_t,
+        "decision_lead_max_s": lead_max,
+        "decisions_applied_on_time": on_time_total,
+        "decisions_applied_by_replay": replayed_total,
     }
     return {k: _num(v) for k, v in metrics.items()}, {"decisions": apply_log}
 

@@ -1,0 +1,108 @@
+"""Aggregated acks, repair addressed to the non-acknowledging vehicles, the lead estimator."""
+
+from refswarm.comms.inproc import InProcTransport
+from refswarm.comms.link import Cut, LinkModel, LinkParameters, LinkState, LossModel, parse_loss
+from refswarm.comms.messages import Codec, Decision, Repair, run_key, run_tag
+from refswarm.comms.reliable import LatencyEstimator, ReliableChannel
+
+DT = 0.01
+
+
+def _team(params, cuts=(), n=4, seed=1):
+    links = LinkModel(params, seed, DT, cuts=cuts)
+    bus = InProcTransport(links)
+    codec = Codec(run_key("r", seed), run_tag("r"))
+    ids = set(range(1, n + 1))
+    chans = [ReliableChannel(bus.open_endpoint(i), codec, ids, DT) for i in sorted(ids)]
+    return bus, codec, chans
+
+
+def _run(chans, ticks, t0=0):
+    got = {c.me: [] for c in chans}
+    for k in range(t0, t0 + ticks):
+        for c in chans:
+            msgs, _ = c.poll(k)
+            got[c.me] += msgs
+            c.service(k)
+    return got
+
+
+def test_repair_goes_only_to_the_vehicle_that_did_not_acknowledge():
+    # 1 -> 3 is cut for the first 0.2 s: only vehicle 3 misses the decision
+    cut = Cut(0.0, 0.2, frozenset({1}), frozenset({3}), one_way=True)
+    bus, codec, chans = _team(LinkParameters(0.5), cuts=(cut,))
+    sent = []
+    orig = bus._publish
+
+    def spy(src, data, tick):
+        sent.append((src, codec.decode(data)))
+        orig(src, data, tick)
+
+    bus._publish = spy
+    chans[0].send(Decision(1, chans[0].next_seq(), 2, 0), 0)
+    got = _run(chans, 600)
+    assert all(len(got[i]) == 1 for i in (2, 3, 4))
+    repairs = [m for s, m in sent if isinstance(m, Repair)]
+    assert repairs and all(r.to == (3,) for r in repairs)
+    # one ack set from each receiver, none repeated by 2 and 4
+    acks = [s for s, m in sent if type(m).__name__ == "AckSet"]
+    assert sorted(acks) == [2, 3, 4]
+    assert chans[0].unacknowledged == 0
+
+
+def test_ack_sets_aggregate_the_messages_of_one_tick():
+    bus, codec, chans = _team(LinkParameters(0.3))
+    for _ in range(3):
+        chans[0].send(Decision(1, chans[0].next_seq(), 2, 0), 0)
+    _run(chans, 200)
+    # three decisions, one ack set (17 + 2 x 4 B) per receiver
+    assert bus.stats.by_kind["K"] == [3, 3 * 25]
+
+
+def test_estimator_lead_is_latency_plus_the_copies_the_loss_needs():
+    est = LatencyEstimator(miss=0.01)
+    assert est.lead(50, 600) == 600  # nothing measured yet: the mission's maximum
+    for lat in (200, 210, 190):
+        est.add_latency(lat)
+    for _ in range(10):
+        est.add_outcome(0, 1)  # ten copies, none lost
+    few = est.copies()
+    for _ in range(10):
+        est.add_outcome(2, 3)
+    assert est.copies() > few
+    assert est.lead(50, 10_000) == 210 + (est.copies() - 1) * 50 + 1
+    assert est.lead(50, 300) == 300
+
+
+def test_time_based_gilbert_elliott_bursts_last_seconds_whatever_the_traffic():
+    ge = parse_loss("ge:0.0,1.0,2s,8s")
+    assert ge.kind == "gilbert_time" and abs(ge.mean_loss - 0.2) < 1e-12
+    link = LinkState(LinkParameters(loss=ge), 4, 1, 2, DT)
+    bad = [link.bad_at(k * DT) for k in range(200_000)]  # 2000 s in 10 ms steps
+    # a sender that sends rarely sees the same bursts (the state is a function of time)
+    other = LinkState(LinkParameters(loss=ge), 4, 1, 2, DT)
+    for k in range(0, 200_000, 997):
+        assert (other.arrival(k) is None) == bad[k]
+    assert abs(sum(bad) / len(bad) - 0.2) < 0.05
+    runs, r = [], 0
+    for x in bad:
+        if x:
+            r += 1
+        elif r:
+            runs.append(r)
+            r = 0
+    assert 1.4 < sum(runs) / len(runs) * DT < 2.8  # mean burst about 2 s
+
+
+def test_parse_loss_forms_and_errors():
+    assert parse_loss("0.2") == LossModel("bernoulli", p=0.2)
+    assert parse_loss("0") == LossModel()
+    gm = parse_loss("gm:0.05,0.25,0,0.9")
+    assert gm.kind == "gilbert" and gm.p_gb == 0.05
+    for bad in ("1.5", "ge:1,2", "x", "ge:0.1,0.9,-1,3"):
+        try:
+            parse_loss(bad)
+        except ValueError as exc:
+            assert "bad loss" in str(exc)
+        else:
+            raise AssertionError(bad)

@@ -1,0 +1,63 @@
+"""Missions under loss and delay: measured lead, cheap repair, bursts in time (issue 14).
+
+Lockstep, in process, seeded; seeds the bundled missions do not use.
+"""
+
+from pathlib import Path
+
+import pytest
+from refswarm.missions.build import Overrides, build
+from refswarm.missions.loader import load
+from refswarm.missions.runner import run
+from refswarm.missions.scoring import score
+
+LIB = Path(__file__).resolve().parents[2] / "missions" / "library"
+
+
+def _run(name: str, **ov):
+    mission, lines, source = load(LIB / f"{name}.yaml")
+    return score(run(build(mission, lines, source, Overrides(**ov))))
+
+
+@pytest.fixture(scope="module")
+def lossy_long_delay():
+    return _run("target-detection", seed=101, delay_s=2.0, loss="0.4")
+
+
+def test_auto_lead_applies_every_decision_on_time_under_2s_delay_and_40pct_loss(
+    lossy_long_delay,
+):
+    sc, log = lossy_long_delay
+    m = sc["metrics"]
+    assert m["collisions"] == 0 and m["min_separation_m"] >= 0.5
+    assert m["decisions"] == 2 and m["decisions_undelivered"] == 0
+    for entry in log["decisions"]:
+        # stamped ahead by more than the one-way delay, and held by every other vehicle in time
+        assert entry["lead_s"] > 2.0
+        assert entry["on_time"] == 3 and entry["replayed"] == 0
+    assert m["decisions_applied_by_replay"] == 0 and m["decisions_applied_on_time"] == 6
+    assert m["decision_lead_max_s"] <= 6.0  # decision_making.lead_max_s
+    assert m["replica_divergence_max_m"] == 0
+
+
+def test_bandwidth_saving_at_least_100x_under_20pct_loss():
+    sc, _ = _run("target-detection", seed=202, delay_s=1.0, loss="0.2")
+    m = sc["metrics"]
+    assert m["decisions_undelivered"] == 0 and m["retransmissions"] + m["acks"] > 0
+    assert m["bandwidth_saving"] >= 100, m["comm_bytes"]
+
+
+def test_bandwidth_saving_at_least_40x_under_50pct_loss():
+    sc, _ = _run("target-detection", seed=23, delay_s=1.0, loss="0.5")
+    m = sc["metrics"]
+    assert m["decisions_undelivered"] == 0
+    assert m["bandwidth_saving"] >= 40, m["comm_bytes"]
+
+
+def test_time_based_bursts_do_not_swallow_the_repair():
+    # the row of the issue: seed 202, 1 s delay, bursts; with the burst state in time, copies
+    # spread over seconds leave the burst and every decision arrives
+    sc, _ = _run("target-detection", seed=202, delay_s=1.0, loss="ge:0.05,0.9,2s,10s")
+    m = sc["metrics"]
+    assert m["decisions"] == 2 and m["decisions_undelivered"] == 0
+    assert m["replica_divergence_max_m"] == 0 and m["collisions"] == 0
