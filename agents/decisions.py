@@ -161,20 +161,35 @@ class DecisionMaker:
                 self._done.add((rule.task, ev.ref))
                 out.append(Decision(self.me, seq(), rule.task, stamp, ev.ref, ev.point, ids))
             elif ev.event == EVENT_TARGET_REACHED:
-                inv = investigators(replica, ev.ref)
-                if inv is None:
-                    continue
-                got = self._reached.setdefault(ev.ref, set())
-                got.add(ev.witness)
-                alive = {v for v in inv if replica.state.active[plan.index[v]]}
-                if alive <= got and (rule.task, ev.ref) not in self._done:
-                    self._done.add((rule.task, ev.ref))
-                    out.append(Decision(self.me, seq(), rule.task, stamp, ev.ref, None, inv))
+                self._reached.setdefault(ev.ref, set()).add(ev.witness)
             elif ev.event == EVENT_VEHICLE_LOST:
                 if (rule.task, ev.ref) in self._done or _decided(replica, rule.task, ev.ref):
                     continue
                 self._done.add((rule.task, ev.ref))
                 out.append(Decision(self.me, seq(), rule.task, stamp, ev.ref, None, (ev.ref,)))
+        out += self._reevaluate(k, replica, seq, measured)
+        return out
+
+    def _reevaluate(self, k: int, replica, seq, measured) -> list[Decision]:
+        """Rules whose condition is a state, checked at every tick, so that any change (a
+        report, a lost vehicle, a decision applied) can complete them: an investigation is
+        over when every investigator still active has reported reaching the target."""
+        rule = self.rule_for(EVENT_TARGET_REACHED)
+        if rule is None:
+            return []
+        out = []
+        state = replica.current_state()
+        for ref, got in self._reached.items():
+            if (rule.task, ref) in self._done or _decided(replica, rule.task, ref):
+                continue
+            inv = investigators(replica, ref)
+            if inv is None:
+                continue
+            alive = {v for v in inv if state.active[replica.plan.index[v]] and v not in self.lost}
+            if alive <= got:
+                self._done.add((rule.task, ref))
+                stamp = k + self.lead(rule.lead_ticks, measured)
+                out.append(Decision(self.me, seq(), rule.task, stamp, ref, None, inv))
         return out
 
 

@@ -46,6 +46,7 @@ rules:
   - {on: vehicle_lost, task: 4}
 link:
   delay_s: 0.5
+  retry_s: 2.0
 criteria:
   targets_identified: "== 1"
   min_separation_m: ">= 0.5"

@@ -48,10 +48,11 @@ def test_bandwidth_saving_at_least_100x_under_20pct_loss():
 
 
 def test_bandwidth_saving_at_least_40x_under_50pct_loss():
-    sc, _ = _run("target-detection", seed=23, delay_s=1.0, loss="0.5")
+    sc, _ = _run("target-detection", seed=301, delay_s=1.0, loss="0.5")
     m = sc["metrics"]
     assert m["decisions_undelivered"] == 0
-    assert m["bandwidth_saving"] >= 40, m["comm_bytes"]
+    assert m["collisions"] == 0  # the old repair collided here (0.17 m)
+    assert m["bandwidth_saving"] >= 40, m["comm_bytes"]  # old: 37x
 
 
 def test_time_based_bursts_do_not_swallow_the_repair():
