@@ -105,6 +105,32 @@ class Replica:
         self._rewind(dec.tick)
         return REPLAYED
 
+    def rebuild(self, decisions=()) -> int:
+        """Catch-up after an outage longer than the history: add ``decisions`` (stale ones
+        included) to the log and re-integrate from the initial state to the current tick.
+
+        The replica is a pure function of the plan and the log (spec §4.2), so the result is
+        bit-identical to a teammate's that holds the same log.  Returns the decisions added.
+        """
+        added = 0
+        for dec in decisions:
+            if dec.key in self._keys:
+                continue
+            self._keys.add(dec.key)
+            pos = bisect.bisect_left(self._orders, dec.order)
+            self._orders.insert(pos, dec.order)
+            self.log.insert(pos, dec)
+            added += 1
+        k_now = self.k
+        self.k = 0
+        self.X = self.plan.X0.astype(float).copy()
+        self._hist[0] = self.X
+        self.state = self.plan.initial_state()
+        self.replayed_ticks += k_now
+        self.advance_to(k_now)
+        self.diverged = False
+        return added
+
     def _rewind(self, k_d: int) -> None:
         k_now = self.k
         self.k = k_d

@@ -28,9 +28,10 @@ from refswarm.agents.decisions import (
     investigation_issuer,
     investigators,
 )
-from refswarm.agents.replica import REPLAYED, Replica
+from refswarm.agents.replica import REPLAYED, STALE, Replica
 from refswarm.agents.vehicle_kinds import Mover, Setpoint
 from refswarm.comms.messages import (
+    EVENT_LOG_REQUEST,
     EVENT_TARGET_DETECTED,
     EVENT_TARGET_REACHED,
     EVENT_VEHICLE_LOST,
@@ -41,6 +42,10 @@ from refswarm.comms.messages import (
 )
 from refswarm.comms.reliable import ReliableChannel
 from scipy.linalg import expm
+
+
+#: Status of a decision applied by rebuilding the replica from the start (catch-up).
+REBUILT = "rebuilt"
 
 
 @dataclass(frozen=True)
@@ -141,6 +146,7 @@ class Vehicle:
         self.checksum_period = checksum_period
         self.ignore_stamps = ignore_stamps  # ablation only: apply late decisions at receipt
         self.checksum_mismatches = 0
+        self.rebuilds = 0
         self.checksums_compared = 0
         self._prev_acc: np.ndarray | None = None
         p0, v0 = self._own()
@@ -173,6 +179,9 @@ class Vehicle:
         for msg in msgs:
             if isinstance(msg, Decision):
                 self._receive_decision(msg, k)
+            elif isinstance(msg, Report) and msg.event == EVENT_LOG_REQUEST:
+                for dec in rep.log:  # catch-up: my decision log, to the vehicle that asked
+                    self.channel.send_copy(dec, k, {msg.issuer})
             elif isinstance(msg, Report):
                 self.decider.post(LocalEvent(msg.event, msg.ref, msg.tick, msg.issuer, msg.point))
             elif isinstance(msg, Checksum):
@@ -184,7 +193,7 @@ class Vehicle:
             self._receive_decision(dec, k)
             self.channel.send(dec, k, due=dec.tick)
         for msg in msgs:  # a decision that acts on a report acknowledges it (it is repaired)
-            if isinstance(msg, Report) and self._answered(msg):
+            if isinstance(msg, Report) and msg.event != EVENT_LOG_REQUEST and self._answered(msg):
                 self.channel.answer(KIND_REPORT, msg.issuer, msg.seq)
         if self.checksum_period and k > 0 and k % self.checksum_period == 0:
             self.channel.send_unreliable(Checksum(self.id, k, rep.digest()), k)
@@ -213,10 +222,17 @@ class Vehicle:
             dec = replace(dec, tick=k)
         before = self.replica.X[self.i].copy()
         status = self.replica.insert(dec)
+        if status == STALE:
+            # older than my history: rebuild from the start, and ask its issuer for the log
+            self.replica.rebuild([dec])
+            status = REBUILT
+            self.rebuilds += 1
+            ask = Report(self.id, self.channel.next_seq(), EVENT_LOG_REQUEST, k, 0, None, (dec.issuer,))
+            self.channel.send(ask, k, to={dec.issuer})
         self.applied.append(
             ApplyRecord(self.id, dec.issuer, dec.seq, dec.task, dec.tick, k, status)
         )
-        if status == REPLAYED:
+        if status in (REPLAYED, REBUILT):
             delta = self.replica.X[self.i] - before
             self.blend.jump(delta[: self.dim], delta[self.dim :])
         if dec.issuer != self.id:

@@ -50,7 +50,9 @@ KIND_REPAIR = ord("P")
 EVENT_TARGET_DETECTED = 1
 EVENT_TARGET_REACHED = 2
 EVENT_VEHICLE_LOST = 3
+EVENT_LOG_REQUEST = 4  # "send me your decision log" (catch-up after a long outage)
 EVENT_NAMES = {
+    EVENT_LOG_REQUEST: "log_request",
     EVENT_TARGET_DETECTED: "target_detected",
     EVENT_TARGET_REACHED: "target_reached",
     EVENT_VEHICLE_LOST: "vehicle_lost",
@@ -351,6 +353,7 @@ __all__ = [
     "EVENT_NAMES",
     "EVENT_TARGET_DETECTED",
     "EVENT_TARGET_REACHED",
+    "EVENT_LOG_REQUEST",
     "EVENT_VEHICLE_LOST",
     "KIND_ACK",
     "KIND_CHECKSUM",

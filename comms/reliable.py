@@ -11,7 +11,9 @@ acknowledged it yet, so the others neither act on it nor answer it
 * after that (and for messages without a stamp ahead) a copy is due one retransmission
   timeout after the previous one, doubling up to ``max_interval``; the first timeout is the
   measured round trip (``2 x`` the one-way latency estimate + one tick), never less than
-  ``first_retry``.  It gives up at the history horizon (a divergence flag).
+  ``first_retry``.  At the history horizon it raises a divergence flag (``give_ups``) but
+  keeps repairing at the longest interval until the addressee acknowledges or is lost: a
+  vehicle cut off for longer than the history gets it late and rebuilds (catch-up).
 
 A receiver acknowledges every new message it received in a tick with ONE
 :class:`refswarm.comms.messages.AckSet` (aggregated), stamped with its tick; the entry of a
@@ -123,6 +125,7 @@ class _Pending:
     deadline: int
     early: list[int]  # ticks of the early copies still to send
     acked: set[int] = field(default_factory=set)
+    flagged: bool = False
 
 
 @dataclass
@@ -229,6 +232,10 @@ class ReliableChannel:
         gap = window // n
         return [tick + gap * (j + 1) for j in range(n)]
 
+    def send_copy(self, msg: Decision, tick: int, to: set[int]) -> None:
+        """One copy of ``msg`` (any issuer's) addressed to ``to``: the answer to a log request."""
+        self.ep.publish(self.codec.encode(Repair(tuple(sorted(to)), tick, msg)), tick)
+
     def send_unreliable(self, msg: Checksum, tick: int) -> None:
         self.ep.publish(self.codec.encode(msg), tick)
 
@@ -246,10 +253,11 @@ class ReliableChannel:
             if not p.waiting:
                 del self._pending[key]
                 continue
-            if tick >= p.deadline:
+            if tick >= p.deadline and not p.flagged:
+                # past the history horizon: flag it, and keep repairing at the longest interval
+                # (a receiver that gets it late rebuilds its replica: catch-up)
                 self.counters.give_ups += 1
-                del self._pending[key]
-                continue
+                p.flagged = True
             if tick < p.next_tick:
                 continue
             rep = Repair(tuple(sorted(p.waiting)), tick, p.msg)

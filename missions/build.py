@@ -458,10 +458,10 @@ def build(
                     overrides[(s, t)] = lp
     cuts = []
     for pi, pt in enumerate(L.partitions):
-        for key in ("a", "b"):
-            for j, v in enumerate(getattr(pt, key)):
+        for side in ("a", "b"):
+            for j, v in enumerate(getattr(pt, side)):
                 if v not in ids:
-                    raise b.err(("link", "partitions", pi, key, j), f"no vehicle with id {v}")
+                    raise b.err(("link", "partitions", pi, side, j), f"no vehicle with id {v}")
         if pt.to_s <= pt.from_s:
             raise b.err(("link", "partitions", pi, "to_s"), "to_s must be after from_s")
         cuts.append(Cut(pt.from_s, pt.to_s, frozenset(pt.a), frozenset(pt.b), pt.one_way))
