@@ -146,7 +146,6 @@ class DecisionMaker:
                     Decision(self.me, seq(), rule.task, stamp, rule.ref, rule.point, rule.vehicles)
                 )
         queue, self._queue = self._queue, []
-        plan = replica.plan
         for ev in queue:
             rule = self.rule_for(ev.event)
             if rule is None:

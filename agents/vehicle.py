@@ -43,7 +43,6 @@ from refswarm.comms.messages import (
 from refswarm.comms.reliable import ReliableChannel
 from scipy.linalg import expm
 
-
 #: Status of a decision applied by rebuilding the replica from the start (catch-up).
 REBUILT = "rebuilt"
 
@@ -227,7 +226,9 @@ class Vehicle:
             self.replica.rebuild([dec])
             status = REBUILT
             self.rebuilds += 1
-            ask = Report(self.id, self.channel.next_seq(), EVENT_LOG_REQUEST, k, 0, None, (dec.issuer,))
+            ask = Report(
+                self.id, self.channel.next_seq(), EVENT_LOG_REQUEST, k, 0, None, (dec.issuer,)
+            )
             self.channel.send(ask, k, to={dec.issuer})
         self.applied.append(
             ApplyRecord(self.id, dec.issuer, dec.seq, dec.task, dec.tick, k, status)

@@ -406,9 +406,7 @@ def build(
         for j, v in enumerate(rule.vehicles):
             if v not in ids:
                 raise b.err(loc + ("vehicles", j), f"no vehicle with id {v}")
-        lead = (
-            AUTO_LEAD if rule.lead_s == "auto" else int(math.ceil(rule.lead_s / dt - 1e-9))
-        )
+        lead = AUTO_LEAD if rule.lead_s == "auto" else int(math.ceil(rule.lead_s / dt - 1e-9))
         if rule.at_s is not None:
             issuer = rule.issuer or master
             if issuer not in ids:

@@ -34,3 +34,24 @@ def test_vehicle_cut_off_longer_than_its_history_rebuilds_and_rejoins_bit_identi
     assert m["decisions_undelivered"] == 0
     assert m["replicas_bit_identical"] and m["replica_divergence_max_m"] == 0
     assert m["collisions"] == 0
+
+
+def test_partition_heals_into_one_order_centralized_and_decentralized():
+    # {1, 2} and {3, 4} cannot hear each other from 2 s to 16 s (both sides detect the target)
+    mission, lines, source = load(LIB / "target-detection.yaml")
+    cut = PartitionSpec(from_s=2.0, to_s=16.0, a=[1, 2], b=[3, 4])
+    for mode in ("centralized", "decentralized"):
+        dm = mission.decision_making.model_copy(update={"mode": mode})
+        link = mission.link.model_copy(update={"partitions": [cut]})
+        m2 = mission.model_copy(update={"duration_s": 30.0, "decision_making": dm, "link": link})
+        sc, log = score(run(build(m2, lines, source)))
+        m = sc["metrics"]
+        assert m["decisions_undelivered"] == 0, mode
+        assert m["replicas_bit_identical"] and m["replica_divergence_max_m"] == 0, mode
+        inv = [e for e in log["decisions"] if e["task"] == 2]
+        if mode == "decentralized":
+            # each side sent its own pair to the same target; in the merged order the first
+            # (stamp, issuer, seq) wins and the other is ignored by the guard everywhere
+            assert len({e["issuer"] for e in inv}) == 2, inv
+        # (safety is not asserted: an order replayed 14 s late can bring vehicles close,
+        # docs/reliable-delivery.md "Partitions")
