@@ -156,7 +156,7 @@ class DecisionMaker:
                     continue
                 ids: tuple[int, ...] = ()
                 if rule.select > 0 and ev.point is not None:
-                    ids = closest(replica, np.asarray(ev.point), rule.select)
+                    ids = closest(replica, np.asarray(ev.point), rule.select, at=stamp)
                 self._done.add((rule.task, ev.ref))
                 out.append(Decision(self.me, seq(), rule.task, stamp, ev.ref, ev.point, ids))
             elif ev.event == EVENT_TARGET_REACHED:
@@ -196,11 +196,11 @@ def _decided(replica, task: int, ref: int) -> bool:
     return any(d.task == task and d.ref == ref for d in replica.log)
 
 
-def closest(replica, point: np.ndarray, count: int) -> tuple[int, ...]:
-    """Ids of the ``count`` active vehicles whose canonical reference positions at the current
-    tick are closest to ``point`` (ties broken by id)."""
+def closest(replica, point: np.ndarray, count: int, at: int | None = None) -> tuple[int, ...]:
+    """Ids of the ``count`` active vehicles whose canonical reference positions at tick ``at``
+    (the stamp; default now) are closest to ``point`` (ties broken by id)."""
     plan = replica.plan
-    pos = replica.positions()
+    pos = replica.positions() if at is None else replica.predicted_positions(at)
     d2 = np.sum((pos - point[None, : pos.shape[1]]) ** 2, axis=1)
     order = sorted((float(d2[i]), plan.ids[i]) for i in range(plan.n) if replica.state.active[i])
     return tuple(v for _, v in order[:count])

@@ -131,6 +131,18 @@ class Replica:
         self.diverged = False
         return added
 
+    def predicted_positions(self, k: int) -> np.ndarray:
+        """Reference positions at a future tick ``k`` from the log held now (a decision that
+        consults the team at a stamp ahead of now reads them; this replica is unchanged)."""
+        if k <= self.k:
+            return self.positions()
+        ahead = Replica.__new__(Replica)
+        ahead.__dict__.update(self.__dict__)
+        ahead._hist = np.empty((2,) + self.X.shape)
+        ahead.H = 1
+        ahead.advance_to(k)
+        return ahead.positions().copy()
+
     def _rewind(self, k_d: int) -> None:
         k_now = self.k
         self.k = k_d

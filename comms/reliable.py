@@ -53,8 +53,8 @@ from refswarm.comms.transport import Endpoint, Presence
 LEAD_MISS = 0.02
 #: Flag on an ack-set entry's kind byte: a repeated ack (the first one was lost).
 REACK = 0x80
-#: Prior of the loss estimate: Beta(2, 4) (mean 1/3) before any copy's fate is known.
-LOSS_PRIOR = (2.0, 4.0)
+#: Prior of the loss estimate: Beta(1, 4) (mean 0.2) before any copy's fate is known.
+LOSS_PRIOR = (1.0, 4.0)
 
 
 @dataclass

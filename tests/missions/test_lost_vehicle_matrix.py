@@ -1,7 +1,7 @@
 """A vehicle lost at every stage of target-detection (issue 14): the mission completes sensibly.
 
 Bundled seed 7, lossless 0.5 s link: vehicle 3 reports the target at 3.55 s, the Master sends
-3 and 2 (stamp 6.06 s), 3 reaches it at 13.27 s, 2 at 13.53 s, regroup stamped 15.54 s.
+3 and 2 (stamp 5.56 s), 2 reaches it at 13.12 s, 3 at 13.99 s, regroup stamped 15.50 s.
 """
 
 from pathlib import Path
@@ -30,7 +30,7 @@ def _run(vehicle: int, at_s: float):
     [
         (2, 2.0, "before detection"),
         (2, 9.0, "investigating"),
-        (2, 13.4, "after its partner reached the target"),
+        (3, 13.5, "after its partner reached the target"),
         (3, 20.0, "after regroup"),
         (1, 9.0, "the Master, investigating"),
     ],
