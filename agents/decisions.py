@@ -29,6 +29,9 @@ from refswarm.comms.messages import (
     Decision,
 )
 
+#: ``lead_ticks`` of a rule whose lead is measured (``lead_s: auto``, see ``DecisionMaker.lead``).
+AUTO_LEAD = -1
+
 EVENTS = {
     "target_detected": EVENT_TARGET_DETECTED,
     "target_reached": EVENT_TARGET_REACHED,
@@ -81,6 +84,7 @@ class DecisionMaker:
     timed: tuple[TimedRule, ...] = ()
     rules: tuple[EventRule, ...] = ()
     lost: set[int] = field(default_factory=set)
+    lead_max: int = 0  # bound of automatic leads (ticks)
     _queue: list[LocalEvent] = field(default_factory=list)
     _done: set[tuple[int, int]] = field(default_factory=set)
     _reached: dict[int, set[int]] = field(default_factory=dict)
@@ -124,46 +128,67 @@ class DecisionMaker:
         """An event to decide on (witnessed here or received as a report)."""
         self._queue.append(ev)
 
-    def decide(self, k: int, replica, seq) -> list[Decision]:
+    def lead(self, rule_lead: int, measured) -> int:
+        """A rule's lead in ticks: fixed, or (``AUTO_LEAD``) ``measured(lead_max)``, the
+        channel's estimate from its ack round trips, bounded by the mission's maximum."""
+        if rule_lead != AUTO_LEAD:
+            return rule_lead
+        return self.lead_max if measured is None else min(self.lead_max, measured(self.lead_max))
+
+    def decide(self, k: int, replica, seq, measured=None) -> list[Decision]:
         """Decisions to issue at tick ``k`` (stamped ``k`` + the rule's lead time)."""
         out: list[Decision] = []
         ids = replica.plan.ids
         for rule in self.timed:
             if rule.tick == k and self.authority(rule.issuer, ids) == self.me:
-                stamp = k + rule.lead_ticks
+                stamp = k + self.lead(rule.lead_ticks, measured)
                 out.append(
                     Decision(self.me, seq(), rule.task, stamp, rule.ref, rule.point, rule.vehicles)
                 )
         queue, self._queue = self._queue, []
-        plan = replica.plan
         for ev in queue:
             rule = self.rule_for(ev.event)
             if rule is None:
                 continue
-            stamp = k + rule.lead_ticks
+            stamp = k + self.lead(rule.lead_ticks, measured)
             if ev.event == EVENT_TARGET_DETECTED:
                 if (rule.task, ev.ref) in self._done or _decided(replica, rule.task, ev.ref):
                     continue
                 ids: tuple[int, ...] = ()
                 if rule.select > 0 and ev.point is not None:
-                    ids = closest(replica, np.asarray(ev.point), rule.select)
+                    ids = closest(replica, np.asarray(ev.point), rule.select, at=stamp)
                 self._done.add((rule.task, ev.ref))
                 out.append(Decision(self.me, seq(), rule.task, stamp, ev.ref, ev.point, ids))
             elif ev.event == EVENT_TARGET_REACHED:
-                inv = investigators(replica, ev.ref)
-                if inv is None:
-                    continue
-                got = self._reached.setdefault(ev.ref, set())
-                got.add(ev.witness)
-                alive = {v for v in inv if replica.state.active[plan.index[v]]}
-                if alive <= got and (rule.task, ev.ref) not in self._done:
-                    self._done.add((rule.task, ev.ref))
-                    out.append(Decision(self.me, seq(), rule.task, stamp, ev.ref, None, inv))
+                self._reached.setdefault(ev.ref, set()).add(ev.witness)
             elif ev.event == EVENT_VEHICLE_LOST:
                 if (rule.task, ev.ref) in self._done or _decided(replica, rule.task, ev.ref):
                     continue
                 self._done.add((rule.task, ev.ref))
                 out.append(Decision(self.me, seq(), rule.task, stamp, ev.ref, None, (ev.ref,)))
+        out += self._reevaluate(k, replica, seq, measured)
+        return out
+
+    def _reevaluate(self, k: int, replica, seq, measured) -> list[Decision]:
+        """Rules whose condition is a state, checked at every tick, so that any change (a
+        report, a lost vehicle, a decision applied) can complete them: an investigation is
+        over when every investigator still active has reported reaching the target."""
+        rule = self.rule_for(EVENT_TARGET_REACHED)
+        if rule is None:
+            return []
+        out = []
+        state = replica.current_state()
+        for ref, got in self._reached.items():
+            if (rule.task, ref) in self._done or _decided(replica, rule.task, ref):
+                continue
+            inv = investigators(replica, ref)
+            if inv is None:
+                continue
+            alive = {v for v in inv if state.active[replica.plan.index[v]] and v not in self.lost}
+            if alive <= got:
+                self._done.add((rule.task, ref))
+                stamp = k + self.lead(rule.lead_ticks, measured)
+                out.append(Decision(self.me, seq(), rule.task, stamp, ref, None, inv))
         return out
 
 
@@ -171,11 +196,11 @@ def _decided(replica, task: int, ref: int) -> bool:
     return any(d.task == task and d.ref == ref for d in replica.log)
 
 
-def closest(replica, point: np.ndarray, count: int) -> tuple[int, ...]:
-    """Ids of the ``count`` active vehicles whose canonical reference positions at the current
-    tick are closest to ``point`` (ties broken by id)."""
+def closest(replica, point: np.ndarray, count: int, at: int | None = None) -> tuple[int, ...]:
+    """Ids of the ``count`` active vehicles whose canonical reference positions at tick ``at``
+    (the stamp; default now) are closest to ``point`` (ties broken by id)."""
     plan = replica.plan
-    pos = replica.positions()
+    pos = replica.positions() if at is None else replica.predicted_positions(at)
     d2 = np.sum((pos - point[None, : pos.shape[1]]) ** 2, axis=1)
     order = sorted((float(d2[i]), plan.ids[i]) for i in range(plan.n) if replica.state.active[i])
     return tuple(v for _, v in order[:count])
@@ -200,6 +225,7 @@ def investigation_issuer(replica, ref: int) -> int | None:
 
 
 __all__ = [
+    "AUTO_LEAD",
     "EVENTS",
     "DecisionMaker",
     "EventRule",

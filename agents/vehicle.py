@@ -28,17 +28,22 @@ from refswarm.agents.decisions import (
     investigation_issuer,
     investigators,
 )
-from refswarm.agents.replica import REPLAYED, Replica
+from refswarm.agents.replica import REPLAYED, STALE, Replica
 from refswarm.agents.vehicle_kinds import Mover, Setpoint
 from refswarm.comms.messages import (
+    EVENT_LOG_REQUEST,
     EVENT_TARGET_DETECTED,
     EVENT_TARGET_REACHED,
     EVENT_VEHICLE_LOST,
+    KIND_REPORT,
     Checksum,
     Decision,
     Report,
 )
 from refswarm.comms.reliable import ReliableChannel
+
+#: Status of a decision applied by rebuilding the replica from the start (catch-up).
+REBUILT = "rebuilt"
 
 
 @dataclass(frozen=True)
@@ -137,12 +142,14 @@ class Vehicle:
         self.issued: list[Decision] = []
         self.reports_sent: list[Report] = []
         self.detected: set[int] = set()
+        self.reported: set[int] = set()  # targets a teammate reported (overheard)
         self.reached: set[int] = set()
         self.alive_peers = set(plan.ids) - {vid}
         self.lost = False
         self.checksum_period = checksum_period
         self.ignore_stamps = ignore_stamps  # ablation only: apply late decisions at receipt
         self.checksum_mismatches = 0
+        self.rebuilds = 0
         self.checksums_compared = 0
         self._prev_acc: np.ndarray | None = None
         p0, v0 = self._own()
@@ -168,18 +175,29 @@ class Vehicle:
                 if self.decider.lose(ev.vehicle, rep.plan.ids):
                     self._hand_over(old_master, k)
                 self._local(LocalEvent(EVENT_VEHICLE_LOST, ev.vehicle, k, self.id), k)
+        for rep_heard in self.channel.overheard:
+            if rep_heard.event == EVENT_TARGET_DETECTED:
+                self.reported.add(rep_heard.ref)
+        self.channel.overheard.clear()
         for msg in msgs:
             if isinstance(msg, Decision):
                 self._receive_decision(msg, k)
+            elif isinstance(msg, Report) and msg.event == EVENT_LOG_REQUEST:
+                for dec in rep.log:  # catch-up: my decision log, to the vehicle that asked
+                    self.channel.send_copy(dec, k, {msg.issuer})
             elif isinstance(msg, Report):
                 self.decider.post(LocalEvent(msg.event, msg.ref, msg.tick, msg.issuer, msg.point))
             elif isinstance(msg, Checksum):
                 self._compare_checksum(msg)
         self._sense(k)
-        for dec in self.decider.decide(k, rep, self.channel.next_seq):
+        issued = self.decider.decide(k, rep, self.channel.next_seq, self.channel.lead_ticks)
+        for dec in issued:
             self.issued.append(dec)
             self._receive_decision(dec, k)
-            self.channel.send(dec, k)
+            self.channel.send(dec, k, due=dec.tick)
+        for msg in msgs:  # a decision that acts on a report acknowledges it (it is repaired)
+            if isinstance(msg, Report) and msg.event != EVENT_LOG_REQUEST and self._answered(msg):
+                self.channel.answer(KIND_REPORT, msg.issuer, msg.seq)
         if self.checksum_period and k > 0 and k % self.checksum_period == 0:
             self.channel.send_unreliable(Checksum(self.id, k, rep.digest()), k)
         self.channel.service(k)
@@ -207,12 +225,25 @@ class Vehicle:
             dec = replace(dec, tick=k)
         before = self.replica.X[self.i].copy()
         status = self.replica.insert(dec)
+        if status == STALE:
+            # older than my history: rebuild from the start, and ask its issuer for the log
+            self.replica.rebuild([dec])
+            status = REBUILT
+            self.rebuilds += 1
+            ask = Report(
+                self.id, self.channel.next_seq(), EVENT_LOG_REQUEST, k, 0, None, (dec.issuer,)
+            )
+            self.channel.send(ask, k, to={dec.issuer})
         self.applied.append(
             ApplyRecord(self.id, dec.issuer, dec.seq, dec.task, dec.tick, k, status)
         )
-        if status == REPLAYED:
+        if status in (REPLAYED, REBUILT):
             delta = self.replica.X[self.i] - before
             self.blend.jump(delta[: self.dim], delta[self.dim :])
+        if dec.issuer != self.id:
+            for rep in self.reports_sent:
+                if rep.event != EVENT_VEHICLE_LOST and self._answered(rep):
+                    self.channel.settle(KIND_REPORT, rep.seq)
 
     def _local(self, ev: LocalEvent, k: int) -> None:
         """Route a witnessed event: decide here, or report it to the decision maker."""
@@ -251,7 +282,7 @@ class Vehicle:
             d = float(np.linalg.norm(pos - tg.position[: self.dim]))
             if tg.index not in self.detected and d <= tg.detection_radius:
                 self.detected.add(tg.index)
-                known = any(
+                known = tg.index in self.reported or any(
                     dd.ref == tg.index and dd.task == self.replica.investigate_task
                     for dd in self.replica.log
                 )

@@ -12,13 +12,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import refswarm.agents.auv_kind  # noqa: F401  (registers the "auv" vehicle kind)
-from refswarm.agents.decisions import EVENTS, DecisionMaker, EventRule, TimedRule
+from refswarm.agents.decisions import AUTO_LEAD, EVENTS, DecisionMaker, EventRule, TimedRule
 from refswarm.agents.plan import Action, TaskDef, TeamPlan
 from refswarm.agents.replica import Replica
 from refswarm.agents.vehicle import Target, Vehicle
 from refswarm.agents.vehicle_kinds import POINTMASS_DEFAULTS, VEHICLE_KINDS, make_mover
 from refswarm.comms.inproc import InProcTransport
-from refswarm.comms.link import LinkModel, LinkParameters, LossModel
+from refswarm.comms.link import Cut, LinkModel, LinkParameters, LossModel, parse_loss
 from refswarm.comms.messages import Codec, run_key, run_tag
 from refswarm.comms.reliable import ReliableChannel
 from refswarm.dynamics.team_reference import ReferenceParameters
@@ -92,7 +92,7 @@ class Overrides:
     seed: int | None = None
     delay_s: float | None = None
     jitter_s: float | None = None
-    loss: float | None = None
+    loss: float | str | None = None  # a probability or the --loss text (parse_loss)
     duration_s: float | None = None
 
     @classmethod
@@ -220,6 +220,8 @@ def _loss(spec: LossSpec) -> LossModel:
         p_bg=spec.p_bg,
         loss_good=spec.loss_good,
         loss_bad=spec.loss_bad,
+        burst_s=spec.burst_s,
+        gap_s=spec.gap_s,
     )
 
 
@@ -294,11 +296,18 @@ def validate(mission: Mission, lines: dict, source: str, ov: Overrides | None = 
     ov = ov or Overrides()
     m = mission
     b = _Builder(m, lines, source)
+    loss = ov.loss
+    if isinstance(loss, str):  # the --loss text: P, ge:... or gm:... (parse_loss)
+        try:
+            parse_loss(loss)
+        except ValueError as exc:
+            raise OverrideError(f"--loss {loss}: {exc}") from None
+        loss = None
     for flag, val, lo, hi in (
         ("--seed", ov.seed, 0, 2**63 - 1),
         ("--delay", ov.delay_s, 0.0, MAX_DELAY_S),
         ("--jitter", ov.jitter_s, 0.0, MAX_DELAY_S),
-        ("--loss", ov.loss, 0.0, 1.0),
+        ("--loss", loss, 0.0, 1.0),
         ("--duration", ov.duration_s, 0.0, MAX_DURATION_S),
     ):
         if val is not None and not (math.isfinite(val) and lo <= val <= hi):
@@ -729,7 +738,7 @@ def build(
         for j, v in enumerate(rule.vehicles):
             if v not in ids:
                 raise b.err(loc + ("vehicles", j), f"no vehicle with id {v}")
-        lead = int(math.ceil(rule.lead_s / dt - 1e-9))
+        lead = AUTO_LEAD if rule.lead_s == "auto" else int(math.ceil(rule.lead_s / dt - 1e-9))
         if rule.at_s is not None:
             issuer = rule.issuer or master
             if issuer not in ids:
@@ -758,7 +767,7 @@ def build(
             jitter = ov.jitter_s
         lm = _loss(loss)
         if ov.loss is not None:
-            lm = LossModel("bernoulli", p=float(ov.loss)) if ov.loss > 0 else LossModel()
+            lm = parse_loss(str(ov.loss))
         return LinkParameters(delay, jitter, lm)
 
     default = link_params(L.delay_s, L.jitter_s, L.loss)
@@ -777,7 +786,16 @@ def build(
             for t in o.to:
                 if s != t:
                     overrides[(s, t)] = lp
-    links = LinkModel(default, seed, dt, overrides)
+    cuts = []
+    for pi, pt in enumerate(L.partitions):
+        for side in ("a", "b"):
+            for j, v in enumerate(getattr(pt, side)):
+                if v not in ids:
+                    raise b.err(("link", "partitions", pi, side, j), f"no vehicle with id {v}")
+        if pt.to_s <= pt.from_s:
+            raise b.err(("link", "partitions", pi, "to_s"), "to_s must be after from_s")
+        cuts.append(Cut(pt.from_s, pt.to_s, frozenset(pt.a), frozenset(pt.b), pt.one_way))
+    links = LinkModel(default, seed, dt, overrides, tuple(cuts))
     if transport is None:
         transport = InProcTransport(links)
     elif hasattr(transport, "attach_links"):
@@ -842,6 +860,8 @@ def build(
             max_interval_s=L.max_retry_interval_s,
             give_up_s=m.history_s,
             reack_s=L.reack_s,
+            copy_interval_s=L.copy_interval_s,
+            lead_miss=m.decision_making.lead_miss,
         )
         decider = DecisionMaker(
             v.id,
@@ -849,6 +869,7 @@ def build(
             master,
             tuple(timed),  # all: a successor takes over a lost issuer's rules
             tuple(rules),
+            lead_max=int(math.ceil(m.decision_making.lead_max_s / dt - 1e-9)),
         )
         team_vehicles.append(
             guard(

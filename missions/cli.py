@@ -81,6 +81,32 @@ def zenoh_endpoint(text: str) -> str:
     return text
 
 
+LOSS_HELP = (
+    "loss on every link: P (Bernoulli probability), ge:GOOD,BAD,BURST_S,GAP_S (Gilbert-Elliott "
+    "in simulated time: drop probabilities in the Good and Bad states, mean burst and gap "
+    "durations in s, e.g. ge:0.05,0.9,2s,10s) or gm:P_GB,P_BG,GOOD,BAD (per message)"
+)
+
+
+def loss_error(text: str) -> str | None:
+    """Why a ``--loss`` value is invalid (None if it is valid)."""
+    from refswarm.comms.link import parse_loss
+
+    try:
+        parse_loss(text)
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
+def loss_arg(text: str) -> str:
+    """An argparse type: a ``--loss`` value (see ``LOSS_HELP``), kept as text."""
+    err = loss_error(text)
+    if err is not None:
+        raise argparse.ArgumentTypeError(err)
+    return text
+
+
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from refswarm.missions.reproduce.registry import examples
 
@@ -147,8 +173,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if val is not None and not val >= 0:
             print(f"refswarm run: --{name} must be non-negative", file=sys.stderr)
             return EXIT_BAD_INPUT
-    if args.loss is not None and not 0.0 <= args.loss <= 1.0:
-        print("refswarm run: --loss must be in [0, 1]", file=sys.stderr)
+    if args.loss is not None and (err := loss_error(args.loss)):
+        print(f"refswarm run: --loss: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
     ov = Overrides.from_args(args)
     path = resolve(args.mission)
@@ -502,7 +528,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=SEED, help="override the mission seed (0..2^63-1)")
     run.add_argument("--delay", type=DELAY, help="override the link delay (s, 0..60), every link")
     run.add_argument("--jitter", type=DELAY, help="override the link jitter (s, 0..60), every link")
-    run.add_argument("--loss", type=float, help="Bernoulli loss probability on every link")
+    run.add_argument("--loss", type=loss_arg, help=LOSS_HELP)
     run.add_argument("--duration", type=DURATION, help="override the mission duration (s, > 0)")
     run.add_argument(
         "--transport",
@@ -556,7 +582,7 @@ def build_parser() -> argparse.ArgumentParser:
     veh.add_argument("--seed", type=SEED, help="the run's seed (as given to `refswarm run`)")
     veh.add_argument("--delay", type=DELAY, help="link delay override, s (as for `run`)")
     veh.add_argument("--jitter", type=DELAY, help="link jitter override, s (as for `run`)")
-    veh.add_argument("--loss", type=float, help="Bernoulli loss override (as for `run`)")
+    veh.add_argument("--loss", type=loss_arg, help="loss override (as for `run`)")
     veh.add_argument("--duration", type=DURATION, help="duration override, s (as for `run`)")
     veh.add_argument(
         "--realtime", action="store_true", help="follow the wall clock instead of the lockstep"

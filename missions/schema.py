@@ -274,14 +274,30 @@ class RuleSpec(_M):
         0, ge=0, le=MAX_VEHICLES, description="send the N vehicles closest to the point"
     )
     vehicles: list[int] = Field(default_factory=list, max_length=MAX_VEHICLES)
-    lead_s: float = Field(
-        0.0, ge=0, le=MAX_DELAY_S, description="stamp the decision this far in the future, s"
+    lead_s: Annotated[float, Field(ge=0, le=MAX_DELAY_S)] | Literal["auto"] = Field(
+        0.0,
+        description="stamp the decision this far in the future (s), or 'auto': the lead the "
+        "issuer measures from its acknowledgements (one-way latency + the early copies the "
+        "measured loss needs), at most decision_making.lead_max_s (docs/reliable-delivery.md)",
     )
 
 
 class DecisionSpec(_M):
     mode: Literal["centralized", "decentralized"] = "centralized"
     master: int | None = Field(None, ge=1, le=255)
+    lead_max_s: float = Field(
+        6.0,
+        gt=0,
+        le=MAX_DELAY_S,
+        description="bound of 'lead_s: auto' (and the lead before any measurement), s",
+    )
+    lead_miss: float = Field(
+        0.02,
+        gt=0,
+        lt=1,
+        description="'lead_s: auto' sends enough early copies that a receiver misses them all "
+        "with at most this probability at the measured loss",
+    )
 
 
 class TargetSpec(_M):
@@ -292,12 +308,33 @@ class TargetSpec(_M):
 
 
 class LossSpec(_M):
-    model: Literal["none", "bernoulli", "gilbert"] = "none"
+    model: Literal["none", "bernoulli", "gilbert", "gilbert_time"] = Field(
+        "none",
+        description="gilbert: Gilbert-Elliott stepped per message (p_gb, p_bg); gilbert_time: "
+        "Good/Bad periods in simulated time (mean burst_s, gap_s)",
+    )
     p: float = Field(0.0, ge=0, le=1)
     p_gb: float = Field(0.0, ge=0, le=1)
     p_bg: float = Field(1.0, ge=0, le=1)
     loss_good: float = Field(0.0, ge=0, le=1)
     loss_bad: float = Field(1.0, ge=0, le=1)
+    burst_s: float = Field(
+        1.0, gt=0, le=MAX_DURATION_S, description="gilbert_time: mean burst (Bad) duration, s"
+    )
+    gap_s: float = Field(
+        10.0, gt=0, le=MAX_DURATION_S, description="gilbert_time: mean gap (Good) duration, s"
+    )
+
+
+class PartitionSpec(_M):
+    """From ``from_s`` to ``to_s`` the vehicles of ``a`` and ``b`` cannot hear each other
+    (``one_way``: only messages from ``a`` to ``b`` are cut)."""
+
+    from_s: float = Field(ge=0, le=MAX_DURATION_S, description="s")
+    to_s: float = Field(gt=0, le=MAX_DURATION_S, description="s")
+    a: list[int] = Field(min_length=1, max_length=MAX_VEHICLES)
+    b: list[int] = Field(min_length=1, max_length=MAX_VEHICLES)
+    one_way: bool = False
 
 
 class LinkOverride(_M):
@@ -318,6 +355,13 @@ class LinkSpec(_M):
     )
     max_retry_interval_s: float = Field(4.0, gt=0, le=MAX_DELAY_S, description="s")
     reack_s: float = Field(2.0, gt=0, le=MAX_DELAY_S, description="s")
+    partitions: list[PartitionSpec] = Field(default_factory=list, max_length=100)
+    copy_interval_s: float = Field(
+        0.5,
+        gt=0,
+        le=MAX_DELAY_S,
+        description="spacing of the early copies of a decision stamped ahead, s",
+    )
 
 
 class FailureSpec(_M):

@@ -194,7 +194,7 @@ def run_mission(
     seed: int | None = None,
     delay: float | None = None,
     jitter: float | None = None,
-    loss: float | None = None,
+    loss: float | str | None = None,
     duration: float | None = None,
     transport: str = "inproc",
     out: str | os.PathLike[str] | None = None,
@@ -208,8 +208,10 @@ def run_mission(
     mission
         Anything :func:`load_mission` takes (a path, a bundled name, a mapping, a Mission).
     seed, delay, jitter, loss, duration
-        Overrides of the mission file (``--seed``, ``--delay`` s, ``--jitter`` s, ``--loss``
-        probability, ``--duration`` s), applied to every link.
+        Overrides of the mission file (``--seed``, ``--delay`` s, ``--jitter`` s, ``--loss``,
+        ``--duration`` s), applied to every link.  ``loss`` is a probability or the text
+        ``refswarm run --loss`` takes (``"ge:0.05,0.9,2s,10s"``: Gilbert-Elliott bursts in
+        simulated time; ``"gm:P_GB,P_BG,GOOD,BAD"``: per message).
     transport
         ``"inproc"`` (every vehicle in this process: fastest) or ``"zenoh"`` (one process per
         vehicle over an embedded Zenoh router, as ``refswarm run``); both give the same score

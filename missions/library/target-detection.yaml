@@ -41,11 +41,12 @@ tasks:
     actions:
       - {vehicles: payload, deactivate: true}
 rules:
-  - {on: target_detected, task: 2, select: 2}
-  - {on: target_reached, task: 3}
+  - {on: target_detected, task: 2, select: 2, lead_s: auto}
+  - {on: target_reached, task: 3, lead_s: auto}
   - {on: vehicle_lost, task: 4}
 link:
   delay_s: 0.5
+  retry_s: 2.0
 criteria:
   targets_identified: "== 1"
   min_separation_m: ">= 0.5"
