@@ -201,6 +201,11 @@ class Replica:
         ahead.__dict__.update(self.__dict__)
         ahead._hist = np.empty((2,) + self.X.shape)
         ahead.H = 1
+        # its own scratch buffers: the stage inputs carried from one step to the next live
+        # there, and this replica must find its own again at its next step
+        ahead._des = np.empty_like(self._des)
+        ahead._beta1 = np.empty_like(self._beta1)
+        ahead._carry_M, ahead._carry_k = None, -1
         ahead.advance_to(k)
         return ahead.positions().copy()
 

@@ -103,6 +103,9 @@ METRIC_DOCS = {
     "repair_give_ups": ("count", "decisions whose repair was abandoned"),
     "checksum_mismatches": ("count", "replica checksums that disagreed"),
     "min_separation_t_s": ("s", "time of min_separation_m"),
+    "decision_lead_max_s": ("s", "largest lead a decision was stamped ahead by (lead_s)"),
+    "decisions_applied_on_time": ("count", "(decision, vehicle) pairs applied at the stamp"),
+    "decisions_applied_by_replay": ("count", "(decision, vehicle) pairs applied by rewinding"),
 }
 CRITERION_SYNTAX = (
     "'>= X', '<= X', '== X', '> X', '< X' (X a finite number, true or false) or 'A..B' "

@@ -465,7 +465,7 @@ def test_read_only_out_fails_before_the_simulation(capsys, tmp_path):
         (["--bogus"], "unrecognized arguments: --bogus"),
         (["--delay", "-1"], "argument --delay: -1 is not in [0, 60] s"),
         (["--jitter", "inf"], "argument --jitter: inf is not in [0, 60] s"),
-        (["--loss", "nan"], "--loss must be in [0, 1]"),
+        (["--loss", "nan"], "loss probability must be in [0, 1], got nan"),
         (["--external", "0,3"], "--external takes vehicle ids 1..255"),
     ],
 )

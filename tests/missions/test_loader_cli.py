@@ -7,10 +7,9 @@ from pathlib import Path
 
 import jsonschema
 import pytest
-import yaml
 from refswarm.missions.build import build
 from refswarm.missions.cli import main
-from refswarm.missions.loader import MissionError, _construct, parse
+from refswarm.missions.loader import MissionError, parse, read_yaml
 from refswarm.missions.rundir import LIBRARY, bundled
 
 GOOD = """\
@@ -111,8 +110,8 @@ def test_schema_is_json_schema(capsys):
     # reads them: "on" stays a string), a wrongly typed field does not
     validator = cls(schema)
     for path in bundled():
-        validator.validate(_construct(yaml.compose(path.read_text()), (), {}))
-    doc = _construct(yaml.compose((LIBRARY / "target-detection.yaml").read_text()), (), {})
+        validator.validate(read_yaml(path.read_text())[0])
+    doc = read_yaml((LIBRARY / "target-detection.yaml").read_text())[0]
     with pytest.raises(jsonschema.ValidationError, match="duration_s|long"):
         validator.validate({**doc, "duration_s": "long"})
 

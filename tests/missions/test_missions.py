@@ -117,7 +117,10 @@ def test_same_seed_gives_the_same_score():
 
 
 def test_heavy_loss_and_delay_still_deliver_every_decision():
-    ov = Overrides(delay_s=2.0, loss=0.4)
+    # With lead_s: auto the regroup is stamped at 43.9 s, 1.1 s before the mission's end
+    # (45 s): at 40 % loss each way and 2 s delay, a repair round trip takes 4 s or more, so
+    # eventual delivery is checked over 10 more seconds (at 45 s, vehicle 3 still lacks it).
+    ov = Overrides(delay_s=2.0, loss=0.4, duration_s=55.0)
     sc, log, result = run_bundled("target-detection", ov)
     m = sc["metrics"]
     assert m["decisions"] == 2 and m["decisions_undelivered"] == 0
