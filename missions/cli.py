@@ -406,6 +406,106 @@ def _cmd_stream(args: argparse.Namespace) -> int:
     return EXIT_FAILED if failed else EXIT_OK
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    import shlex
+
+    from refswarm.missions.sweep import (
+        SweepError,
+        make_plan,
+        names,
+        run_sweep,
+        spec_from_args,
+    )
+
+    try:
+        plan = make_plan(spec_from_args(args))
+        if args.workers is not None and args.workers < 1:
+            raise SweepError("--workers must be at least 1")
+        out = Path(args.out) if args.out else Path("runs") / "sweep"
+        where = args.scheduler or f"{args.workers or os.cpu_count()} local workers"
+        print(f"refswarm sweep: {len(plan.runs)} runs on {where} -> {out}/", flush=True)
+        with _sweep_progress(args.quiet, len(plan.runs)) as progress:
+            res = run_sweep(
+                plan,
+                out,
+                workers=args.workers,
+                scheduler=args.scheduler,
+                keep=args.keep,
+                resume=args.resume,
+                plots=args.plots,
+                progress=progress,
+                command="refswarm sweep " + shlex.join(sys.argv[2:] if _argv_is_sweep() else []),
+                heatmap=names(args.heatmap or []),
+                metrics=names(args.metrics or []),
+            )
+    except SweepError as exc:
+        print(f"refswarm sweep: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    c = res.counts
+    if res.skipped:
+        print(f"resumed: {res.skipped} runs already finished, {res.executed} run now")
+    print(
+        f"{sum(c.values())} of {res.total} runs: {c['passed']} passed, {c['failed']} failed, "
+        f"{c['error']} crashed; wrote {out}/ (runs.csv, summary.md, junit.xml, heatmap.png, "
+        "metrics.png)"
+    )
+    if res.interrupted:
+        print("refswarm sweep: interrupted; runs.csv holds the finished runs (--resume)",
+              file=sys.stderr)  # fmt: skip
+        return 130
+    return EXIT_OK if c["failed"] == c["error"] == 0 else EXIT_FAILED
+
+
+def _argv_is_sweep() -> bool:
+    return len(sys.argv) > 1 and sys.argv[1] == "sweep"
+
+
+class _sweep_progress:
+    """A rich progress bar with ETA and pass/fail counts (nothing with ``--quiet``)."""
+
+    def __init__(self, quiet: bool, total: int) -> None:
+        self.quiet, self.total, self.bar = quiet, total, None
+
+    def __enter__(self):
+        if self.quiet:
+            return None
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
+        self.bar = Progress(
+            TextColumn("[bold]sweep"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("{task.fields[info]}"),
+            TimeElapsedColumn(),
+            TextColumn("ETA"),
+            TimeRemainingColumn(),
+        )
+        self.bar.__enter__()
+        task = self.bar.add_task("sweep", total=self.total, info="")
+
+        def progress(counts, done, total):
+            self.bar.update(
+                task,
+                completed=done,
+                info=f"[green]{counts['passed']} passed[/] [red]{counts['failed']} failed[/] "
+                f"{counts['error']} crashed",
+            )
+
+        return progress
+
+    def __exit__(self, *exc):
+        if self.bar is not None:
+            self.bar.__exit__(*exc)
+        return False
+
+
 def build_parser() -> argparse.ArgumentParser:
     from refswarm.missions.mavlink_run import add_run_arguments, add_vehicle_arguments
 
@@ -474,6 +574,58 @@ def build_parser() -> argparse.ArgumentParser:
     veh.add_argument("--realtime", action="store_true")
     add_vehicle_arguments(veh)
     veh.set_defaults(func=_cmd_vehicle)
+    swp = sub.add_parser(
+        "sweep",
+        help="many scored runs: missions x seeds x impairments x --set overrides",
+        description="Run every combination (or a random --sample) of the listed values and "
+        "write runs.csv, summary.md (pass rates with 95%% Wilson intervals), junit.xml, "
+        "heatmap.png and metrics.png.  A value list is 0,0.2,0.4 or START:STOP:STEP; seeds also "
+        "take 1-40.",
+    )
+    swp.add_argument("missions", nargs="+", help="mission files or bundled names")
+    swp.add_argument("--seeds", help="seeds, e.g. 1-40 or 1,2,7 (default: each file's seed)")
+    swp.add_argument("--delay", help="link delay values (s), every link")
+    swp.add_argument("--jitter", help="link jitter values (s), every link")
+    swp.add_argument("--loss", help="Bernoulli loss probabilities, every link")
+    swp.add_argument(
+        "--burst-loss",
+        help="bursty (Gilbert-Elliott) mean loss probabilities of the default link",
+    )
+    swp.add_argument(
+        "--burst-length", type=float, default=4.0, help="mean burst length, packets (default 4)"
+    )
+    swp.add_argument("--duration", help="mission durations (s)")
+    swp.add_argument(
+        "--set",
+        action="append",
+        metavar="FIELD=V1,V2",
+        help="a mission field and its values, e.g. reference.beta=0.3,0.5 (repeatable)",
+    )
+    swp.add_argument("--sample", type=int, help="run N points drawn at random from the grid")
+    swp.add_argument("--sample-seed", type=int, default=0, help="seed of --sample")
+    swp.add_argument("--out", help="sweep directory (default runs/sweep/)")
+    swp.add_argument("--workers", type=int, help="local worker processes (default: cores)")
+    swp.add_argument(
+        "--scheduler",
+        metavar="tcp://HOST:8786",
+        help="run on this Dask cluster instead of the local pool (pip install 'refswarm[cluster]')",
+    )
+    swp.add_argument("--transport", choices=["inproc", "zenoh"], default="inproc")
+    swp.add_argument(
+        "--keep", choices=["all", "failed", "none"], default="failed",
+        help="which run directories to keep under runs/ (default: failed)",
+    )  # fmt: skip
+    swp.add_argument("--plots", action="store_true", help="write figure.png in each kept run")
+    swp.add_argument("--resume", action="store_true", help="continue: skip finished runs")
+    swp.add_argument(
+        "--heatmap", action="append", metavar="X,Y", help="axes of the pass-rate heat map"
+    )
+    swp.add_argument(
+        "--metrics", action="append", metavar="M1,M2",
+        help="metrics of metrics.png (default min_separation_m,tracking_rms_m,comm_bytes)",
+    )  # fmt: skip
+    swp.add_argument("--quiet", action="store_true", help="no progress bar")
+    swp.set_defaults(func=_cmd_sweep)
     chk = sub.add_parser("check", help="validate a mission file")
     chk.add_argument("mission")
     chk.set_defaults(func=_cmd_check)
