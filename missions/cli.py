@@ -506,6 +506,42 @@ class _sweep_progress:
         return False
 
 
+def _cmd_animate(args: argparse.Namespace) -> int:
+    from refswarm.missions.animate import animate
+
+    run_dir = Path(args.run_dir)
+    if not (run_dir / "telemetry.csv").exists():
+        print(f"refswarm animate: {run_dir} is not a run directory (no telemetry.csv)",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_BAD_INPUT
+    try:
+        path, frames, took = animate(
+            run_dir, args.out, fps=args.fps, speed=args.speed, fmt=args.format, dpi=args.dpi
+        )
+    except (ValueError, OSError) as exc:
+        print(f"refswarm animate: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    size = path.stat().st_size / 1e6
+    print(f"wrote {path} ({frames} frames, {size:.1f} MB) in {took:.1f} s")
+    return EXIT_OK
+
+
+def _cmd_run_animate(args: argparse.Namespace) -> int:
+    """``refswarm run`` and, with ``--animate``, the run's animation."""
+    code = _cmd_run(args)
+    if not args.animate or code not in (EXIT_OK, EXIT_FAILED):
+        return code
+    from refswarm.missions.loader import load
+    from refswarm.missions.rundir import resolve
+
+    mission = load(resolve(args.mission))[0]
+    seed = mission.seed if args.seed is None else args.seed
+    run_dir = Path(args.out) if args.out else Path("runs") / f"{mission.name}-s{seed}"
+    anim = argparse.Namespace(run_dir=str(run_dir), out=None, fps=10.0, speed=None,
+                              format="auto", dpi=72)  # fmt: skip
+    return _cmd_animate(anim) or code
+
+
 def build_parser() -> argparse.ArgumentParser:
     from refswarm.missions.mavlink_run import add_run_arguments, add_vehicle_arguments
 
@@ -555,7 +591,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     add_run_arguments(run)
-    run.set_defaults(func=_cmd_run)
+    run.add_argument(
+        "--animate", action="store_true", help="also write the run as animation.gif (or .mp4)"
+    )
+    run.set_defaults(func=_cmd_run_animate)
     veh = sub.add_parser(
         "vehicle",
         help="run one vehicle process (what `refswarm run` starts; startable by hand)",
@@ -626,6 +665,21 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     swp.add_argument("--quiet", action="store_true", help="no progress bar")
     swp.set_defaults(func=_cmd_sweep)
+    ani = sub.add_parser(
+        "animate",
+        help="write a run directory as an animated GIF (MP4 when ffmpeg is present)",
+        description="Vehicles, references, desired points, obstacles, targets with their radii, "
+        "and each decision as a caption from the time it is applied.",
+    )
+    ani.add_argument("run_dir", help="a run directory (refswarm run / sweep --keep)")
+    ani.add_argument("--out", help="output file (default RUN_DIR/animation.gif or .mp4)")
+    ani.add_argument("--fps", type=float, default=10.0, help="frames per second (default 10)")
+    ani.add_argument(
+        "--speed", type=float, help="simulated seconds per second (default: fits in 30 s)"
+    )
+    ani.add_argument("--format", choices=["auto", "gif", "mp4"], default="auto")
+    ani.add_argument("--dpi", type=int, default=72, help="resolution (default 72: 432x460 px)")
+    ani.set_defaults(func=_cmd_animate)
     chk = sub.add_parser("check", help="validate a mission file")
     chk.add_argument("mission")
     chk.set_defaults(func=_cmd_check)
