@@ -542,6 +542,41 @@ def _cmd_run_animate(args: argparse.Namespace) -> int:
     return _cmd_animate(anim) or code
 
 
+def _cmd_reproduce_all(args: argparse.Namespace) -> int:
+    """``refswarm reproduce --all``, else the single-name command."""
+    if not args.all:
+        return _cmd_reproduce(args)
+    from refswarm.missions.reproduce.gallery import run_all, write_index
+    from refswarm.missions.reproduce.registry import examples
+
+    if args.name:
+        print("refswarm reproduce: give a name or --all, not both", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if args.jobs < 1:
+        print("refswarm reproduce: --jobs must be at least 1", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    out = Path(args.out) if args.out else Path("runs") / "reproductions"
+    names = list(examples())
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(
+        TextColumn("[bold]reproduce"), BarColumn(), MofNCompleteColumn(),
+        TextColumn("{task.fields[info]}"), TimeElapsedColumn(), disable=args.quiet,
+    ) as bar:  # fmt: skip
+        task = bar.add_task("all", total=len(names), info="")
+
+        def progress(name, info, done, total):
+            bar.update(task, completed=done, info=f"{name}: {info['status']}")
+
+        results = run_all(out, names, jobs=args.jobs, resume=args.resume, progress=progress)
+    entries = write_index(out, results)
+    for e in entries:
+        print(f"{e.name:28s} {e.verdict}")
+    print(f"wrote {out}/index.md and {out}/index.html")
+    failed = [e for e in entries if e.verdict.startswith("NOT reproduced")]
+    return EXIT_FAILED if failed else EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     from refswarm.missions.mavlink_run import add_run_arguments, add_vehicle_arguments
 
@@ -554,7 +589,13 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("name", nargs="?", help="example name (see --list)")
     rep.add_argument("--out", help="output directory (default runs/NAME/)")
     rep.add_argument("--list", action="store_true", help="list the example names")
-    rep.set_defaults(func=_cmd_reproduce)
+    rep.add_argument(
+        "--all", action="store_true", help="run every example and write index.md/index.html"
+    )
+    rep.add_argument("--jobs", type=int, default=2, help="with --all: examples at a time")
+    rep.add_argument("--resume", action="store_true", help="with --all: reuse finished ones")
+    rep.add_argument("--quiet", action="store_true", help="with --all: no progress bar")
+    rep.set_defaults(func=_cmd_reproduce_all)
     run = sub.add_parser("run", help="run a mission (file or bundled name) and score it")
     run.add_argument("mission", help="mission file, or the name of a bundled mission")
     run.add_argument("--out", help="run directory (default runs/<mission>-s<seed>/)")
