@@ -76,15 +76,18 @@ CLAIMS: dict[str, Claim] = {
     ),
     "ch2-lienard-excessive": Claim(
         "Fig. 2.6: u_max = 0.53 makes perfect tracking impossible; 'the control signal remains "
-        "periodically saturated', with close agreement of plant and reference.",
+        "periodically saturated', with 'close agreement' with the desired trajectory 'as made "
+        "possible by the saturation constraint'.",
         (
             Check("main.max_abs_u", "<=", 0.53 + 1e-9, "|u| <= 0.53"),
             Check("main.saturated_fraction", ">=", 0.1, "periodically saturated"),
             Check("main.max_plant_ref_error_last_5s", "<=", 0.05, "plant follows its reference"),
-            Check("main.max_track_error_last_5s", ">=", 0.5, "desired not tracked (infeasible)"),
+            Check("main.max_track_error_last_5s", "<=", 0.5, "close agreement with x_d, last 5 s"),
         ),
-        REPRODUCED,
-        docs=CH2,
+        NOT_AS_PRINTED,
+        "the saturation and the plant-reference agreement are reproduced; the close agreement "
+        "with x_d is not (no gain set of about 60 tried reaches it; the gains are not printed)",
+        CH2,
     ),
     "ch2-lienard-unaware": Claim(
         "Fig. 2.7: without the modification of r the trajectory diverges (most visible in the "
@@ -131,14 +134,20 @@ CLAIMS: dict[str, Claim] = {
             Check(
                 "main.rms_track_error_10_50",
                 "<=",
-                0.2839,
-                "proposed: at most 1 % worse than Fig. 2.11",
+                0.2809 * 1.1,
+                "proposed: RMS <= 1.1 x Fig. 2.11 (0.281)",
             ),
-            Check("b.rms_track_error_10_50", ">=", 0.2912, "mu-mod: worse than Fig. 2.11 by > 1 %"),
+            Check(
+                "b.rms_track_error_10_50",
+                ">=",
+                0.2883 * 1.5,
+                "mu-mod: RMS >= 1.5 x Fig. 2.11 (0.288)",
+            ),
         ),
-        CHANGED,
-        "mu-modification reconstructed; it degrades by about 5 % here, 'significantly' in the "
-        "text, so the direction is reproduced and the size is not",
+        NOT_AS_PRINTED,
+        "the proposed law's marginal degradation is reproduced; the mu-modification of [33] "
+        "(reconstructed: not printed in the dissertation) degrades by about 5 %, not "
+        "'significantly'",
         CH2,
     ),
     "ch3-quadrotor": Claim(
