@@ -444,10 +444,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     c = res.counts
     if res.skipped:
         print(f"resumed: {res.skipped} runs already finished, {res.executed} run now")
+    files = [f for f in ("runs.csv", "summary.md", "junit.xml", "heatmap.png", "metrics.png")
+             if (out / f).exists()]  # fmt: skip
     print(
         f"{sum(c.values())} of {res.total} runs: {c['passed']} passed, {c['failed']} failed, "
-        f"{c['error']} crashed; wrote {out}/ (runs.csv, summary.md, junit.xml, heatmap.png, "
-        "metrics.png)"
+        f"{c['error']} crashed; wrote {out}/ ({', '.join(files)})"
     )
     if res.interrupted:
         print("refswarm sweep: interrupted; runs.csv holds the finished runs (--resume)",

@@ -453,6 +453,7 @@ def run_sweep(
 
     if keep not in ("all", "failed", "none"):
         raise SweepError("--keep is all, failed or none")
+    sweep_report.check_options(plan, heatmap, metrics)
     out.mkdir(parents=True, exist_ok=True)
     table = RunsTable(out / "runs.csv", plan.columns)
     if (out / "runs.csv").exists() and not resume:

@@ -238,6 +238,16 @@ def plot_metrics(path: Path, rows: list[dict], metrics: Sequence[str], by: str |
     plt.close(fig)
 
 
+def check_options(plan, heatmap: Sequence[str] | None, metrics: Sequence[str] | None) -> None:
+    """Raise SweepError for a bad ``--heatmap`` or ``--metrics`` before any run starts."""
+    from refswarm.missions.sweep import SweepError, metric_columns
+
+    heatmap_axes(plan, heatmap)
+    bad = [m for m in metrics or () if m not in metric_columns()]
+    if bad:
+        raise SweepError(f"--metrics: unknown metric {bad[0]!r}")
+
+
 def write_reports(
     out: Path,
     rows: list[dict],
