@@ -60,7 +60,8 @@ def test_mission_seeds_option_and_bad_file_line(pytester):
     (d / "x.mission.yaml").write_text(
         _mission("x", {"collisions": "== 0"}).replace("duration_s: 2.0", "duration_s: -1")
     )
-    res = pytester.runpytest_subprocess(str(d), "--mission-seeds", "3-4", "-p", "no:cacheprovider")
+    # in-process: the file fails validation before anything runs
+    res = pytester.runpytest(str(d), "--mission-seeds", "3-4", "-p", "no:cacheprovider")
     res.assert_outcomes(failed=2)
     assert "x.mission.yaml::x[seed=3]" in res.stdout.str()
     assert "x.mission.yaml::x[seed=4]" in res.stdout.str()

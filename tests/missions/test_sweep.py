@@ -30,7 +30,7 @@ ENV = dict(os.environ, OPENBLAS_NUM_THREADS="1")
 
 def _sweep(missions, out: Path, *extra: str) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "refswarm", "sweep", *missions, "--seeds", "1-3"]
-    cmd += ["--loss", "0,0.3", "--duration", "3", "--out", str(out), "--quiet", *extra]
+    cmd += ["--loss", "0,0.3", "--duration", "2", "--out", str(out), "--quiet", *extra]
     return subprocess.Popen(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -45,7 +45,7 @@ def _complete_rows(path: Path) -> list[list[str]]:
 
 @pytest.fixture(scope="module")
 def missions(tmp_path_factory) -> list[str]:
-    """A formation mission whose criteria hold in 3 s, and target-detection (fails in 3 s)."""
+    """A formation mission whose criteria hold in 2 s, and target-detection (fails in 2 s)."""
     d = tmp_path_factory.mktemp("missions")
     data = yaml.safe_load((LIBRARY / "formation-delay.yaml").read_text())
     data["name"] = "formation-short"
@@ -56,9 +56,9 @@ def missions(tmp_path_factory) -> list[str]:
 
 @pytest.fixture(scope="module")
 def local_sweep(tmp_path_factory, missions):
-    """A 2 x 3 x 2 sweep on 2 local workers, interrupted by SIGINT, then resumed."""
+    """A 2 x 3 x 2 sweep on a local pool, interrupted by SIGINT, resumed on 2 workers."""
     out = tmp_path_factory.mktemp("sweep") / "local"
-    proc = _sweep(missions, out, "--workers", "2", "--keep", "all")
+    proc = _sweep(missions, out, "--workers", "1", "--keep", "all")
     csv_path = out / "runs.csv"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:
@@ -84,7 +84,7 @@ def test_interrupt_leaves_complete_rows_and_resume_skips_them(local_sweep):
     for key, mtime in first.items():  # the finished runs were not run again
         assert (out / "runs" / key / "score.json").stat().st_mtime_ns == mtime
     assert {tuple(r) for r in before} <= {tuple(r) for r in rows}
-    assert code2 == 1  # target-detection fails its criteria in 3 s
+    assert code2 == 1  # target-detection fails its criteria in 2 s
 
 
 def test_rows_equal_single_runs_and_junit_counts_failures(local_sweep, missions, tmp_path):
@@ -95,7 +95,7 @@ def test_rows_equal_single_runs_and_junit_counts_failures(local_sweep, missions,
         path = (
             missions[0] if r["mission"] == "formation-short" else LIBRARY / f"{r['mission']}.yaml"
         )
-        imp = Impairments(seed=int(r["seed"]), loss=float(r["loss"]), duration_s=3.0)
+        imp = Impairments(seed=int(r["seed"]), loss=float(r["loss"]), duration_s=2.0)
         sc = run_once(path, tmp_path / r["key"], imp)
         for k in metric_columns():
             v = sc["metrics"].get(k)
