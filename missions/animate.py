@@ -171,8 +171,8 @@ def animate(
     return path, len(frames), time.perf_counter() - t0
 
 
-def _frames(run: RunData, frames: np.ndarray, fps: float, speed: float, dpi: int):
-    """Yield each frame as an (h, w, 4) uint8 RGBA array."""
+def scene(run: RunData, frames: np.ndarray, fps: float, speed: float, dpi: int):
+    """The figure, its moving artists and ``update(k)``, which sets them for frame ``k``."""
     from refswarm.missions.reproduce.output import figure
 
     plt = figure()
@@ -206,31 +206,43 @@ def _frames(run: RunData, frames: np.ndarray, fps: float, speed: float, dpi: int
     ax.legend(loc="upper right", fontsize=7, framealpha=0.7)
     fig.subplots_adjust(bottom=0.16, top=0.93)
     trail_n = max(1, int(round(TRAIL_S / max(float(np.median(np.diff(run.t))), 1e-9))))
+
+    def update(k: int) -> None:
+        s = int(frames[k])
+        a = run.alive[s]
+        acts.set_data(run.actual[s, a, 1], run.actual[s, a, 0])
+        lost.set_data(run.actual[s, ~a, 1], run.actual[s, ~a, 0])
+        refs.set_data(run.ref[s, a, 1], run.ref[s, a, 0])
+        des.set_data(run.desired[s, a, 1], run.desired[s, a, 0])
+        s0 = max(0, s - trail_n)
+        for j, line in enumerate(trails):
+            line.set_data(run.ref[s0 : s + 1, j, 1], run.ref[s0 : s + 1, j, 0])
+            labels[j].set_position((run.actual[s, j, 1] + 0.3, run.actual[s, j, 0] + 0.3))
+        now = float(run.t[0] + k * speed / fps)
+        clock.set_text(f"{run.name}: t = {now:6.2f} s (x{speed:g})")
+        cap.set_text(caption(run.decisions, run.task_names, now))
+
+    return fig, ax, [*trails, refs, acts, lost, des, *labels, clock], cap, update
+
+
+def _frames(run: RunData, frames: np.ndarray, fps: float, speed: float, dpi: int):
+    """Yield each frame as an (h, w, 4) uint8 RGBA array (static parts drawn once)."""
+    from refswarm.missions.reproduce.output import figure
+
+    fig, ax, moving, cap, update = scene(run, frames, fps, speed, dpi)
     canvas = fig.canvas
     canvas.draw()
     background = canvas.copy_from_bbox(fig.bbox)
-    moving = [*trails, refs, acts, lost, des, *labels, clock]
     try:
-        for k, s in enumerate(frames):
-            a = run.alive[s]
-            acts.set_data(run.actual[s, a, 1], run.actual[s, a, 0])
-            lost.set_data(run.actual[s, ~a, 1], run.actual[s, ~a, 0])
-            refs.set_data(run.ref[s, a, 1], run.ref[s, a, 0])
-            des.set_data(run.desired[s, a, 1], run.desired[s, a, 0])
-            s0 = max(0, s - trail_n)
-            for j, line in enumerate(trails):
-                line.set_data(run.ref[s0 : s + 1, j, 1], run.ref[s0 : s + 1, j, 0])
-                labels[j].set_position((run.actual[s, j, 1] + 0.3, run.actual[s, j, 0] + 0.3))
-            now = float(run.t[0] + k * speed / fps)
-            clock.set_text(f"{run.name}: t = {now:6.2f} s (x{speed:g})")
-            cap.set_text(caption(run.decisions, run.task_names, now))
+        for k in range(len(frames)):
+            update(k)
             canvas.restore_region(background)
             for artist in moving:
                 ax.draw_artist(artist)
             fig.draw_artist(cap)
             yield np.asarray(canvas.buffer_rgba()).copy()
     finally:
-        plt.close(fig)
+        figure().close(fig)
 
 
 def _write_gif(path: Path, images, fps: float) -> None:
@@ -279,4 +291,4 @@ def _write_mp4(ffmpeg: str, path: Path, images, fps: float) -> None:
             raise OSError(f"ffmpeg exited with status {proc.returncode}")
 
 
-__all__ = ["RunData", "animate", "caption", "frame_samples", "load_run"]
+__all__ = ["RunData", "animate", "caption", "frame_samples", "load_run", "scene"]

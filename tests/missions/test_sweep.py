@@ -223,3 +223,14 @@ def _no_wall_clock(path: Path) -> dict:
     for k in ("wall_s", "realtime_factor"):
         sc["metrics"].pop(k)
     return sc
+
+
+def test_random_sample_draws_distinct_grid_points_reproducibly():
+    spec = dict(missions=("formation-delay",), seed=(1, 2, 3), loss=(0.0, 0.2, 0.4))
+    full = {r.key for r in make_plan(SweepSpec(**spec)).runs}
+    a = make_plan(SweepSpec(**spec, sample=4, sample_seed=7)).runs
+    b = make_plan(SweepSpec(**spec, sample=4, sample_seed=7)).runs
+    c = make_plan(SweepSpec(**spec, sample=4, sample_seed=8)).runs
+    assert len(full) == 9 and len({r.key for r in a}) == 4
+    assert {r.key for r in a} <= full
+    assert [r.key for r in a] == [r.key for r in b] != [r.key for r in c]
