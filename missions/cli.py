@@ -573,7 +573,7 @@ def _cmd_reproduce_all(args: argparse.Namespace) -> int:
     entries = write_index(out, results)
     for e in entries:
         print(f"{e.name:28s} {e.verdict}")
-    print(f"wrote {out}/index.md and {out}/index.html")
+    print(f"wrote {out}/index.md, index.html and verdicts.md (the table of docs/reproductions.md)")
     failed = [e for e in entries if e.verdict.startswith("NOT reproduced")]
     return EXIT_FAILED if failed else EXIT_OK
 

@@ -299,7 +299,7 @@ def index_html(entries: list[Entry]) -> str:
 
 
 def write_index(out: Path, results: dict[str, dict] | None = None) -> list[Entry]:
-    """``index.md`` and ``index.html`` over every registered reproduction."""
+    """``index.md``, ``index.html`` and ``verdicts.md`` over every registered reproduction."""
     from refswarm.missions.reproduce.registry import examples
 
     results = results or {}
@@ -314,6 +314,7 @@ def write_index(out: Path, results: dict[str, dict] | None = None) -> list[Entry
     ]
     (out / "index.md").write_text(index_md(entries))
     (out / "index.html").write_text(index_html(entries))
+    (out / "verdicts.md").write_text(reproductions_md(entries))  # = docs/reproductions.md
     return entries
 
 

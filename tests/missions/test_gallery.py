@@ -26,6 +26,11 @@ def test_index_lists_every_name_and_judges_a_real_run(tmp_path, capsys):
     assert "![ch5-internal-dynamics](ch5-internal-dynamics/figure.png)" in md
     assert (tmp_path / "ch5-internal-dynamics" / "figure.png").stat().st_size > 10_000
     assert entries["ch2-spacecraft"].verdict == "not run"
+    table = (tmp_path / "verdicts.md").read_text()
+    assert all(f"| `{name}` |" in table for name in names)
+    assert (
+        "| `ch5-internal-dynamics` | Figure 5.1" in table and "**reproduced with a stated" in table
+    )
 
     # a run that no longer meets the printed number is a regression, not a verdict
     path = tmp_path / "ch5-internal-dynamics" / "metrics.json"
