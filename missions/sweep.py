@@ -506,6 +506,14 @@ def run_sweep(
             progress(counts, done, total)
 
     interrupted = False
+    import signal
+    import threading
+
+    def _terminate(signum, frame):
+        raise KeyboardInterrupt  # `kill PID` stops a sweep as Ctrl-C does
+
+    main_thread = threading.current_thread() is threading.main_thread()
+    old_term = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
     try:
         if scheduler:
             sweep_exec.on_dask(scheduler, tasks, finished)
@@ -513,6 +521,9 @@ def run_sweep(
             sweep_exec.on_pool(workers or os.cpu_count() or 1, tasks, finished)
     except KeyboardInterrupt:
         interrupted = True
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, old_term)
     table.rewrite()
     rows = list(sorted(table.rows.values(), key=lambda r: int(r["index"])))
     sweep_report.write_reports(
