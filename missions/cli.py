@@ -506,6 +506,178 @@ def _cmd_stream(args: argparse.Namespace) -> int:
     return EXIT_FAILED if failed else EXIT_OK
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    import shlex
+
+    from refswarm.missions.sweep import (
+        SweepError,
+        make_plan,
+        names,
+        run_sweep,
+        spec_from_args,
+    )
+
+    try:
+        plan = make_plan(spec_from_args(args))
+        if args.workers is not None and args.workers < 1:
+            raise SweepError("--workers must be at least 1")
+        out = Path(args.out) if args.out else Path("runs") / "sweep"
+        where = args.scheduler or f"{args.workers or os.cpu_count()} local workers"
+        print(f"refswarm sweep: {len(plan.runs)} runs on {where} -> {out}/", flush=True)
+        with _sweep_progress(args.quiet, len(plan.runs)) as progress:
+            res = run_sweep(
+                plan,
+                out,
+                workers=args.workers,
+                scheduler=args.scheduler,
+                keep=args.keep,
+                resume=args.resume,
+                plots=args.plots,
+                progress=progress,
+                command="refswarm sweep " + shlex.join(sys.argv[2:] if _argv_is_sweep() else []),
+                heatmap=names(args.heatmap or []),
+                metrics=names(args.metrics or []),
+            )
+    except SweepError as exc:
+        print(f"refswarm sweep: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    c = res.counts
+    if res.skipped:
+        print(f"resumed: {res.skipped} runs already finished, {res.executed} run now")
+    files = [f for f in ("runs.csv", "summary.md", "junit.xml", "heatmap.png", "metrics.png")
+             if (out / f).exists()]  # fmt: skip
+    print(
+        f"{sum(c.values())} of {res.total} runs: {c['passed']} passed, {c['failed']} failed, "
+        f"{c['error']} crashed; wrote {out}/ ({', '.join(files)})"
+    )
+    if res.interrupted:
+        print("refswarm sweep: interrupted; runs.csv holds the finished runs (--resume)",
+              file=sys.stderr)  # fmt: skip
+        return 130
+    return EXIT_OK if c["failed"] == c["error"] == 0 else EXIT_FAILED
+
+
+def _argv_is_sweep() -> bool:
+    return len(sys.argv) > 1 and sys.argv[1] == "sweep"
+
+
+class _sweep_progress:
+    """A rich progress bar with ETA and pass/fail counts (nothing with ``--quiet``)."""
+
+    def __init__(self, quiet: bool, total: int) -> None:
+        self.quiet, self.total, self.bar = quiet, total, None
+
+    def __enter__(self):
+        if self.quiet:
+            return None
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
+        self.bar = Progress(
+            TextColumn("[bold]sweep"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TextColumn("{task.fields[info]}"),
+            TimeElapsedColumn(),
+            TextColumn("ETA"),
+            TimeRemainingColumn(),
+        )
+        self.bar.__enter__()
+        task = self.bar.add_task("sweep", total=self.total, info="")
+
+        def progress(counts, done, total):
+            self.bar.update(
+                task,
+                completed=done,
+                info=f"[green]{counts['passed']} passed[/] [red]{counts['failed']} failed[/] "
+                f"{counts['error']} crashed",
+            )
+
+        return progress
+
+    def __exit__(self, *exc):
+        if self.bar is not None:
+            self.bar.__exit__(*exc)
+        return False
+
+
+def _cmd_animate(args: argparse.Namespace) -> int:
+    from refswarm.missions.animate import animate
+
+    run_dir = Path(args.run_dir)
+    if not (run_dir / "telemetry.csv").exists():
+        print(f"refswarm animate: {run_dir} is not a run directory (no telemetry.csv)",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_BAD_INPUT
+    try:
+        path, frames, took = animate(
+            run_dir, args.out, fps=args.fps, speed=args.speed, fmt=args.format, dpi=args.dpi
+        )
+    except (ValueError, OSError) as exc:
+        print(f"refswarm animate: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    size = path.stat().st_size / 1e6
+    print(f"wrote {path} ({frames} frames, {size:.1f} MB) in {took:.1f} s")
+    return EXIT_OK
+
+
+def _cmd_run_animate(args: argparse.Namespace) -> int:
+    """``refswarm run`` and, with ``--animate``, the run's animation."""
+    code = _cmd_run(args)
+    if not args.animate or code not in (EXIT_OK, EXIT_FAILED):
+        return code
+    from refswarm.missions.loader import load
+    from refswarm.missions.rundir import resolve
+
+    mission = load(resolve(args.mission))[0]
+    seed = mission.seed if args.seed is None else args.seed
+    run_dir = Path(args.out) if args.out else Path("runs") / f"{mission.name}-s{seed}"
+    anim = argparse.Namespace(run_dir=str(run_dir), out=None, fps=10.0, speed=None,
+                              format="auto", dpi=72)  # fmt: skip
+    return _cmd_animate(anim) or code
+
+
+def _cmd_reproduce_all(args: argparse.Namespace) -> int:
+    """``refswarm reproduce --all``, else the single-name command."""
+    if not args.all:
+        return _cmd_reproduce(args)
+    from refswarm.missions.reproduce.gallery import run_all, write_index
+    from refswarm.missions.reproduce.registry import examples
+
+    if args.name:
+        print("refswarm reproduce: give a name or --all, not both", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if args.jobs < 1:
+        print("refswarm reproduce: --jobs must be at least 1", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    out = Path(args.out) if args.out else Path("runs") / "reproductions"
+    names = list(examples())
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(
+        TextColumn("[bold]reproduce"), BarColumn(), MofNCompleteColumn(),
+        TextColumn("{task.fields[info]}"), TimeElapsedColumn(), disable=args.quiet,
+    ) as bar:  # fmt: skip
+        task = bar.add_task("all", total=len(names), info="")
+
+        def progress(name, info, done, total):
+            bar.update(task, completed=done, info=f"{name}: {info['status']}")
+
+        results = run_all(out, names, jobs=args.jobs, resume=args.resume, progress=progress)
+    entries = write_index(out, results)
+    for e in entries:
+        print(f"{e.name:28s} {e.verdict}")
+    print(f"wrote {out}/index.md, index.html and verdicts.md (the table of docs/reproductions.md)")
+    failed = [e for e in entries if e.verdict.startswith("NOT reproduced")]
+    return EXIT_FAILED if failed else EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     from refswarm.missions.mavlink_run import add_run_arguments, add_vehicle_arguments
 
@@ -521,7 +693,13 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("name", nargs="?", help="example name (see --list)")
     rep.add_argument("--out", help="output directory (default runs/NAME/)")
     rep.add_argument("--list", action="store_true", help="list the example names")
-    rep.set_defaults(func=_cmd_reproduce)
+    rep.add_argument(
+        "--all", action="store_true", help="run every example and write index.md/index.html"
+    )
+    rep.add_argument("--jobs", type=int, default=2, help="with --all: examples at a time")
+    rep.add_argument("--resume", action="store_true", help="with --all: reuse finished ones")
+    rep.add_argument("--quiet", action="store_true", help="with --all: no progress bar")
+    rep.set_defaults(func=_cmd_reproduce_all)
     run = sub.add_parser("run", help="run a mission (file or bundled name) and score it")
     run.add_argument("mission", help="mission file, or the name of a bundled mission")
     run.add_argument("--out", help="run directory (default runs/<mission>-s<seed>/)")
@@ -560,7 +738,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     add_run_arguments(run)
-    run.set_defaults(func=_cmd_run)
+    run.add_argument(
+        "--animate", action="store_true", help="also write the run as animation.gif (or .mp4)"
+    )
+    run.set_defaults(func=_cmd_run_animate)
     veh = sub.add_parser(
         "vehicle",
         help="run one vehicle process (what `refswarm run` starts; startable by hand)",
@@ -589,6 +770,73 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_vehicle_arguments(veh)
     veh.set_defaults(func=_cmd_vehicle)
+    swp = sub.add_parser(
+        "sweep",
+        help="many scored runs: missions x seeds x impairments x --set overrides",
+        description="Run every combination (or a random --sample) of the listed values and "
+        "write runs.csv, summary.md (pass rates with 95%% Wilson intervals), junit.xml, "
+        "heatmap.png and metrics.png.  A value list is 0,0.2,0.4 or START:STOP:STEP; seeds also "
+        "take 1-40.",
+    )
+    swp.add_argument("missions", nargs="+", help="mission files or bundled names")
+    swp.add_argument("--seeds", help="seeds, e.g. 1-40 or 1,2,7 (default: each file's seed)")
+    swp.add_argument("--delay", help="link delay values (s), every link")
+    swp.add_argument("--jitter", help="link jitter values (s), every link")
+    swp.add_argument("--loss", help="Bernoulli loss probabilities, every link")
+    swp.add_argument(
+        "--burst-loss",
+        help="bursty (Gilbert-Elliott) mean loss probabilities of the default link",
+    )
+    swp.add_argument(
+        "--burst-length", type=float, default=4.0, help="mean burst length, packets (default 4)"
+    )
+    swp.add_argument("--duration", help="mission durations (s)")
+    swp.add_argument(
+        "--set",
+        action="append",
+        metavar="FIELD=V1,V2",
+        help="a mission field and its values, e.g. reference.beta=0.3,0.5 (repeatable)",
+    )
+    swp.add_argument("--sample", type=int, help="run N points drawn at random from the grid")
+    swp.add_argument("--sample-seed", type=int, default=0, help="seed of --sample")
+    swp.add_argument("--out", help="sweep directory (default runs/sweep/)")
+    swp.add_argument("--workers", type=int, help="local worker processes (default: cores)")
+    swp.add_argument(
+        "--scheduler",
+        metavar="tcp://HOST:8786",
+        help="run on this Dask cluster instead of the local pool (pip install 'refswarm[cluster]')",
+    )
+    swp.add_argument("--transport", choices=["inproc", "zenoh"], default="inproc")
+    swp.add_argument(
+        "--keep", choices=["all", "failed", "none"], default="failed",
+        help="which run directories to keep under runs/ (default: failed)",
+    )  # fmt: skip
+    swp.add_argument("--plots", action="store_true", help="write figure.png in each kept run")
+    swp.add_argument("--resume", action="store_true", help="continue: skip finished runs")
+    swp.add_argument(
+        "--heatmap", action="append", metavar="X,Y", help="axes of the pass-rate heat map"
+    )
+    swp.add_argument(
+        "--metrics", action="append", metavar="M1,M2",
+        help="metrics of metrics.png (default min_separation_m,tracking_rms_m,comm_bytes)",
+    )  # fmt: skip
+    swp.add_argument("--quiet", action="store_true", help="no progress bar")
+    swp.set_defaults(func=_cmd_sweep)
+    ani = sub.add_parser(
+        "animate",
+        help="write a run directory as an animated GIF (MP4 when ffmpeg is present)",
+        description="Vehicles, references, desired points, obstacles, targets with their radii, "
+        "and each decision as a caption from the time it is applied.",
+    )
+    ani.add_argument("run_dir", help="a run directory (refswarm run / sweep --keep)")
+    ani.add_argument("--out", help="output file (default RUN_DIR/animation.gif or .mp4)")
+    ani.add_argument("--fps", type=float, default=10.0, help="frames per second (default 10)")
+    ani.add_argument(
+        "--speed", type=float, help="simulated seconds per second (default: fits in 30 s)"
+    )
+    ani.add_argument("--format", choices=["auto", "gif", "mp4"], default="auto")
+    ani.add_argument("--dpi", type=int, default=72, help="resolution (default 72: 432x460 px)")
+    ani.set_defaults(func=_cmd_animate)
     chk = sub.add_parser(
         "check", help="validate a mission file (as `run` does), print its spacing and warnings"
     )
