@@ -288,11 +288,15 @@ def worst_link(mission: Mission, ov: Overrides) -> tuple[float, float]:
     return delay, jitter
 
 
-def validate(mission: Mission, lines: dict, source: str, ov: Overrides | None = None) -> None:
+def validate(
+    mission: Mission,
+    lines: dict,
+    source: str,
+    ov: Overrides | None = None,
+    criteria: bool = True,
+) -> None:
     """Cross-field rules the schema cannot express, checked by ``check`` and ``run`` alike
     before anything is built; raises :class:`MissionError` (or :class:`OverrideError`)."""
-    from refswarm.missions.scoring import check_criterion
-
     ov = ov or Overrides()
     m = mission
     b = _Builder(m, lines, source)
@@ -381,11 +385,15 @@ def validate(mission: Mission, lines: dict, source: str, ov: Overrides | None = 
         if flags:
             raise OverrideError(msg)
         raise b.err(("history_s",), msg)
-    # criteria: metric names and syntax
-    for name, text in m.criteria.items():
-        problem = check_criterion(name, text)
-        if problem:
-            raise b.err(("criteria", name), problem)
+    # criteria: metric names and syntax (``criteria=False`` in a vehicle process: it never
+    # scores, and imports no scoring code)
+    if criteria:
+        from refswarm.missions.scoring import check_criterion
+
+        for name, text in m.criteria.items():
+            problem = check_criterion(name, text)
+            if problem:
+                raise b.err(("criteria", name), problem)
     # explicit start positions: not inside an obstacle, not on top of each other
     d_safe = m.safety_distance_m
     placed = [(j, v) for j, v in enumerate(m.team.vehicles) if v.position is not None]
@@ -442,26 +450,31 @@ def _check_start(b: _Builder, X0: np.ndarray, ids, obstacles: np.ndarray, random
 def guard(vehicle: Vehicle, dt: float, announce: bool = False) -> Vehicle:
     """Make ``vehicle.tick`` raise :class:`VehicleFailure` (which vehicle, when, why) when its
     simulation fails or its state stops being finite (a diverging plant); ``announce``: also
-    report it on stderr at once (:meth:`VehicleFailure.announce`)."""
-    step = vehicle.tick
+    report it on stderr at once (:meth:`VehicleFailure.announce`).
+
+    The guard is a method bound to the vehicle, so that a deep copy (the vehicle process's
+    checkpoint, restored on a rollback) is guarded as itself, not through the original."""
+    import types
+
+    step = type(vehicle).tick
     limit = 1e9  # m: far outside any mission (coordinates are at most 1e6 m)
 
-    def tick(k: int) -> None:
+    def tick(self: Vehicle, k: int) -> None:
         try:
-            step(k)
-            p = vehicle.mover.position()
+            step(self, k)
+            p = self.mover.position()
         except (ArithmeticError, ValueError, RuntimeError, np.linalg.LinAlgError) as exc:
             reason = str(exc).splitlines()[0] if str(exc) else ""
             if len(reason) > 160:
                 reason = reason[:157] + "..."
-            failure = VehicleFailure(vehicle.id, k, k * dt, f"{type(exc).__name__}: {reason}")
+            failure = VehicleFailure(self.id, k, k * dt, f"{type(exc).__name__}: {reason}")
             if announce:
                 failure.announce()
             raise failure from exc
         total = float(np.sum(np.abs(p)))
         if not total < limit:  # also NaN
             failure = VehicleFailure(
-                vehicle.id,
+                self.id,
                 k,
                 (k + 1) * dt,
                 f"its state diverged (position {np.array2string(p, precision=3)})",
@@ -470,7 +483,7 @@ def guard(vehicle: Vehicle, dt: float, announce: bool = False) -> Vehicle:
                 failure.announce()
             raise failure
 
-    vehicle.tick = tick
+    vehicle.tick = types.MethodType(tick, vehicle)
     return vehicle
 
 
@@ -553,7 +566,7 @@ def build(
     """
     ov = ov or Overrides()
     m = mission
-    validate(m, lines, source, ov)
+    validate(m, lines, source, ov, criteria=not only)  # only: a vehicle process's vehicles
     b = _Builder(m, lines, source)
     d = m.dim
     seed = m.seed if ov.seed is None else int(ov.seed)

@@ -390,7 +390,9 @@ def test_ctrl_c_of_the_process_group_twice_ends_all_cleanly_and_collects(tmp_pat
     out = tmp_path / "run"
     env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "refswarm", "run", "target-detection", "--quiet"]
+        # --realtime: at 4.5 s of wall time the run is at about 4.5 s of its 45 s (in lockstep a
+        # fast, idle machine finished the whole mission first and returned 0, not 130)
+        [sys.executable, "-m", "refswarm", "run", "target-detection", "--quiet", "--realtime"]
         + ["--out", str(out)],
         env=env,
         stdout=subprocess.PIPE,
@@ -402,7 +404,9 @@ def test_ctrl_c_of_the_process_group_twice_ends_all_cleanly_and_collects(tmp_pat
         team = out / "logs" / "team.json"
         assert wait_until(team.exists, 180)
         pids = [proc.pid, *json.loads(team.read_text())["pids"].values()]
-        time.sleep(4.5)  # the target is detected at 3.6 s, the decision stamped 4.05 s
+        # the target is detected at 3.6 s; the decision (lead_s: auto, at most lead_max_s = 6 s
+        # before any latency is measured) is stamped by 9.6 s and applied by every vehicle then
+        time.sleep(11.0)
         t = time.monotonic()
         os.killpg(proc.pid, signal.SIGINT)
         time.sleep(0.15)
@@ -412,7 +416,9 @@ def test_ctrl_c_of_the_process_group_twice_ends_all_cleanly_and_collects(tmp_pat
         took = time.monotonic() - t
         stderr = proc.stderr.read()
         assert rc == 130, stderr
-        assert gone and took < 2.0, took
+        # measured 0.8-1.5 s for the launcher in lockstep; a --realtime run's stop was measured
+        # at 1.86 s (1.93 s with a CPU hog): the bound leaves scheduling room on a busy machine
+        assert gone and took < 5.0, took
         logs = [p.read_text() for p in (out / "logs").glob("vehicle-*.log")]
         assert len(logs) == 4
         assert all("internal error" not in text for text in [stderr, *logs])
