@@ -4,7 +4,7 @@ The plant is :class:`refswarm.dynamics.marine.MarineVehicle` (true parameters: S
 mass/damping parameter scaled by a seeded factor within ``+-perturbation``); the controller
 (:class:`refswarm.agents.control.marine_indirect.IndirectAdaptive`) knows none of them (Theta1(0) = 0,
 Theta2v(0) of (6.52) with theta22(0) = +0.1) and limits ``|tau_i|`` through the reference
-input (spec §9.6).
+input (docs/ch05-06-marine.md §9.6).
 
 Tracking the team reference: the vehicle's tracked setpoint ``(p, v, a)`` is the desired
 trajectory ``x_d`` of the reference system (4.7), driven by (6.53)
@@ -14,7 +14,7 @@ point is ``p_a = p_cg + a_off [cos psi, sin psi]``, ``a_off`` ahead of the centr
 ``p_a`` and its velocity; the centre of gravity is ``a_off`` (default 1 m) behind it.
 With 0.4 m the bundled target-detection mission failed: investigators nearly stopped at the
 target must reverse, and the small margin over a_s gives the saturated yaw oscillation of
-spec §9.5.
+docs/ch05-06-marine.md §9.5.
 
 The vehicle starts on its reference: heading along ``v0`` (North if at rest), surge ``|v0|``,
 ``x_r(0) = [p0, v0]``, so ``e_d(0) = a_off`` and ``beta(0) = e2_hat(0) = 0``.
@@ -54,7 +54,7 @@ TAU_TOL = 1e-9
 
 
 class _ObservedLaw:
-    """The 6.4 law with its own command observed before the clamp (spec §9.6).
+    """The 6.4 law with its own command observed before the clamp (docs/ch05-06-marine.md §9.6).
 
     When the clip acts, the law is evaluated again at the reshaped reference input ``r_s`` it
     returned: the exact inverse makes that command the clipped one, so its excess over

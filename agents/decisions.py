@@ -11,10 +11,10 @@ decision maker turns events into global decisions:
 * **decentralized** (§10.3.3 variant): the vehicle that witnessed an event decides itself;
   reports of "target reached" go to the issuer of the investigation; a lost teammate is
   declared by the lowest-id vehicle still present.  Conflicts are resolved by the total
-  order of the log and the tasks' guards (spec §4.3 rule 7).
+  order of the log and the tasks' guards (docs/ch10-cooperative.md §4.3 rule 7).
 
 Decisions that consult the team ("the two closest to the target") read the issuer's
-canonical replica at the stamp, so they are reproducible from the log (spec §4.3 rule 2).
+canonical replica at the stamp, so they are reproducible from the log (docs/ch10-cooperative.md §4.3 rule 2).
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ Closed-loop state (float64)::
     z[10:]   the controller's states (estimates, predictor, filter)
 
 The desired reference input is (6.53), ``r_s = omega0^{-2}(xdd_d + 2 zeta omega0 xd_d +
-omega0^2 x_d)``; a saturating law returns the reference input it actually used (spec §9.6),
+omega0^2 x_d)``; a saturating law returns the reference input it actually used (docs/ch05-06-marine.md §9.6),
 and that one drives the reference model.
 """
 
@@ -28,7 +28,7 @@ Desired = Callable[[float], tuple[float, float, float, float, float, float]]
 
 @dataclass(frozen=True)
 class CirclePath:
-    """``x_d = R[cos(phi0 + s Omega t), sin(...)]`` about the origin (spec §9.0, DECIDE-13)."""
+    """``x_d = R[cos(phi0 + s Omega t), sin(...)]`` about the origin (docs/ch05-06-marine.md §9.0, DECIDE-13)."""
 
     radius: float = 10.0
     speed: float = 1.0

@@ -1,10 +1,10 @@
-"""The team plan every vehicle knows, and the mission state a decision log implies (spec §4.2).
+"""The team plan every vehicle knows, and the mission state a decision log implies (docs/ch10-cooperative.md §4.2).
 
 :class:`TeamPlan` is the knowledge of assumption 1-2 of §10.2.1: the initial reference states,
 the reference dynamics and, for each task, the desired trajectory of every vehicle.  The
 *mission state* ``M[k]`` (desired trajectory per vehicle, current ``beta`` and its ramp, pair
 scaling of ``beta``, active vehicles) is a pure function of the plan and of the decisions whose
-stamp is ``<= k`` (spec §4.2), computed by :func:`apply_decision` in log order.
+stamp is ``<= k`` (docs/ch10-cooperative.md §4.2), computed by :func:`apply_decision` in log order.
 
 A task is a list of :class:`Action`: assign trajectories to a set of vehicles (task switch,
 subset assignment), ramp ``beta`` (the spacing change of §10.3.1), scale ``beta`` inside a
@@ -46,7 +46,7 @@ class Action:
 @dataclass(frozen=True)
 class TaskDef:
     """A task of the mission: number, name, actions; ``once_per_ref`` is the conflict guard
-    of spec §4.3 rule 7 (a second decision of this task for the same ``ref`` is ignored)."""
+    of docs/ch10-cooperative.md §4.3 rule 7 (a second decision of this task for the same ``ref`` is ignored)."""
 
     number: int
     name: str
@@ -56,7 +56,7 @@ class TaskDef:
 
 @dataclass(frozen=True)
 class TeamPlan:
-    """Everything every replica shares (spec §4.5)."""
+    """Everything every replica shares (docs/ch10-cooperative.md §4.5)."""
 
     ids: tuple[int, ...]
     dt: float
@@ -95,7 +95,7 @@ class TeamPlan:
 
 
 class MissionState:
-    """``M[k]``: what the team reference integration needs at a step (spec §4.2)."""
+    """``M[k]``: what the team reference integration needs at a step (docs/ch10-cooperative.md §4.2)."""
 
     def __init__(self, traj, beta_ramp, scale_ramp, scale, active, handled, dim) -> None:
         self.traj: list[Trajectory] = traj
@@ -178,7 +178,7 @@ def apply_decision(state: MissionState, dec: Decision, plan: TeamPlan) -> Missio
     """``M`` after decision ``dec`` (stamp ``t = tick * dt``); ``state`` is not modified.
 
     Unknown tasks and guarded repeats leave the state unchanged (every replica resolves them
-    the same way, spec §4.3 rule 7).
+    the same way, docs/ch10-cooperative.md §4.3 rule 7).
     """
     task = plan.tasks.get(dec.task)
     if task is None:

@@ -6,8 +6,8 @@ example in what a real vehicle needs, each change documented in :func:`flyable_c
 - convention P (thrust up, ``p2 = PWM^2 >= 0``), ``k_sz = -1`` so that the scaled altitude is
   the altitude;
 - ``p2`` bounded to ``[0, p2_max]`` with a bounded rate ``|dp2/dt| <= rate_max``;
-- reference form R12 (spec §2.4), started at the vehicle's current state, so that the
-  command is affine in the reference input, ``p2 = h0 + H1 r_s`` (spec §3.10);
+- reference form R12 (docs/ch03-quadrotor.md §2.4), started at the vehicle's current state, so that the
+  command is affine in the reference input, ``p2 = h0 + H1 r_s`` (docs/ch03-quadrotor.md §3.10);
 - the limits enforced WITHOUT adaptive wind-up through the reference input only, in the
   spirit of Theorem 2.4.1: the controller's own formulas, hence its error dynamics
   (3.42)-(3.44), stay those of Theorem 3.3.1 while the reference absorbs what the actuators
@@ -16,7 +16,7 @@ example in what a real vehicle needs, each change documented in :func:`flyable_c
   ``r_s = u_r + lam (r_s,d - u_r)`` with the largest ``lam`` in [0, 1]; this is (2.73)
   ``r = H^{-1}(w_sat)`` with ``w_sat`` chosen on the segment from the "reference at rest"
   command to the desired one, so the reference slows down along its own direction.
-  ``mode="reshape-exact"`` is spec §3.10 as written: clip ``p2*`` component-wise and invert
+  ``mode="reshape-exact"`` is docs/ch03-quadrotor.md §3.10 as written: clip ``p2*`` component-wise and invert
   exactly, ``r_s = r_s,d + H1^{-1}(p2_sat - p2*)``
   (:func:`refswarm.agents.control.saturation.reshape_reference`); it lets a weakly coupled channel
   (altitude) absorb a saturated roll command and produced metre-scale excursions, hence not
@@ -80,7 +80,7 @@ class Setpoint:
 class PwmLimits:
     """Squared-PWM bounds: ``0 <= p2_i <= p2_max`` and ``|dp2_i/dt| <= rate_max`` [1/s].
 
-    ``p2_max = 1`` reads PWM as normalised to [0, 1] (spec §1.6: 200 N per rotor).
+    ``p2_max = 1`` reads PWM as normalised to [0, 1] (docs/ch03-quadrotor.md §1.6: 200 N per rotor).
     """
 
     p2_max: float = 1.0
@@ -117,16 +117,16 @@ def flyable_configuration(
 
     - reference (R12): ``zeta = 1``; ``omega_0 = 8`` rad/s for the angles, 2 rad/s for the
       altitude; input lag ``T_r = 0.05`` s.  The example's ``omega_0 = 10.2`` with
-      ``A_rm = 38.8`` has a 36 1/s pole whose altitude transient needs ~3,300 N (spec §5.4);
+      ``A_rm = 38.8`` has a 36 1/s pole whose altitude transient needs ~3,300 N (docs/ch03-quadrotor.md §5.4);
       these values keep a 1 m altitude step at a few m/s^2 and the attitude loop about 5x faster
-      than the position loop (spec §6 time-scale separation);
+      than the position loop (docs/ch03-quadrotor.md §6 time-scale separation);
     - ``G1 = G2 = diag(10, 10, 10, 20)``, ``G3 = 10 I4``: the printed 10 except a stiffer altitude
       channel, which keeps the sag of a 30 % heavier vehicle at hover below 1 cm (0.7 cm;
-      2.1 cm with 10); ``T1 = T2 = 0.01`` s (spec §5.2);
+      2.1 cm with 10); ``T1 = T2 = 0.01`` s (docs/ch03-quadrotor.md §5.2);
     - ``k_sz = -1`` (sign rule of spec M4 for P; the scaled altitude is the altitude);
     - learning rates ``Gamma1 = I8`` (as printed),
       ``Gamma2 = 1e-7 I12``: the printed ``Gamma2 = I12`` gives
-      an adaptive mode of >= 8e3 rad/s at hover (spec §5.4) which no 500 Hz controller can
+      an adaptive mode of >= 8e3 rad/s at hover (docs/ch03-quadrotor.md §5.4) which no 500 Hz controller can
       sample; 1e-7 puts it near 50 rad/s; ``sigma1 = sigma2 = 0`` (the ``sigma ||e||^2`` form
       pulls estimates to zero, not to the prior);
     - ``Theta(0) = Theta^*`` of the NOMINAL model (the plant may differ);
@@ -281,7 +281,9 @@ class FlyableQuadrotor:
             self.config.position, X[0:3], vel, X[5], sp.position, sp.velocity, sp.acceleration
         )
         psi_ref = X[N_STATES + 2]  # x_ref[2], the reference yaw
-        psi_d = psi_ref + _wrap(sp.yaw - psi_ref)  # spec §7.12: no jump across +-pi
+        psi_d = psi_ref + _wrap(
+            sp.yaw - psi_ref
+        )  # docs/ch03-quadrotor.md §7.12: no jump across +-pi
         return np.array([phi_c, theta_c, psi_d, sp.position[2]]), tilt
 
     def command(self, z: np.ndarray, sp: Setpoint) -> tuple[np.ndarray, np.ndarray, StepInfo]:
@@ -345,7 +347,7 @@ class FlyableQuadrotor:
         else:
             p2 = np.minimum(np.maximum(p2_star, lo_l), hi_l)
             if lim.mode == "reshape-exact":
-                # spec §3.10 as written: exact inverse (2.73) onto the clipped command
+                # docs/ch03-quadrotor.md §3.10 as written: exact inverse (2.73) onto the clipped command
                 try:
                     rs = reshape_reference(rs_d, p2_star, p2, np.linalg.inv(H1))
                 except np.linalg.LinAlgError:  # H1 singular: plain clipping

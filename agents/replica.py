@@ -3,7 +3,7 @@
 The replica holds the joint state ``X[k]`` (n, 2 dim) of the reference systems (10.5) of all
 ``n`` teammates, the decision log (totally ordered by (stamp, issuer, sequence), deduplicated
 on (issuer, sequence)) and a bounded history (a ring buffer of the last ``H`` ticks).  It
-implements the replay scheme of spec §4.3:
+implements the replay scheme of docs/ch10-cooperative.md §4.3:
 
 * a decision stamped ``k_d >= k`` waits in the log and takes effect on the step
   ``k_d -> k_d + 1``;
@@ -13,9 +13,9 @@ implements the replay scheme of spec §4.3:
 
 The step ``X[k+1] = Phi(X[k], k, M[k])`` is one classical RK4 step of the vectorised team
 dynamics with the mission state frozen at ``t_k`` (blends and ramps evaluated at stage times),
-``t = k dt`` always computed from the integer tick (spec §2.8).  So two replicas holding the
+``t = k dt`` always computed from the integer tick (docs/ch10-cooperative.md §2.8).  So two replicas holding the
 same log produce the same bits, and agreement comes from identical computation, not from
-convergence (the cloud's orientation is a neutral mode, spec §4.4).
+convergence (the cloud's orientation is a neutral mode, docs/ch10-cooperative.md §4.4).
 """
 
 from __future__ import annotations
@@ -170,7 +170,7 @@ class Replica:
         """Catch-up after an outage longer than the history: add ``decisions`` (stale ones
         included) to the log and re-integrate from the initial state to the current tick.
 
-        The replica is a pure function of the plan and the log (spec §4.2), so the result is
+        The replica is a pure function of the plan and the log (docs/ch10-cooperative.md §4.2), so the result is
         bit-identical to a teammate's that holds the same log.  Returns the decisions added.
         """
         added = 0

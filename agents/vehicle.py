@@ -7,14 +7,14 @@
 * the **decision maker** (:class:`refswarm.agents.decisions.DecisionMaker`) and local intelligence
   (sensing targets within a radius of the *actual* position; an investigator noticing it has
   reached its target);
-* the **tracked setpoint** ``S_i = X_i + c`` with the private correction ``c`` of spec §4.3
+* the **tracked setpoint** ``S_i = X_i + c`` with the private correction ``c`` of docs/ch10-cooperative.md §4.3
   rule 4, so a replay never makes the setpoint jump;
 * the **mover** (plant + motion controller, :mod:`refswarm.agents.vehicle_kinds`).
 
 One call of :meth:`Vehicle.tick` at tick ``k`` does, in this order: receive (decisions into
 the replica, rewinding if late; reports into the decision maker), sense, decide and send,
 repair, advance the replica ``k -> k+1``, advance the setpoint and the mover.  Local sensing
-never enters the reference systems directly, only through decisions (spec §4.6).
+never enters the reference systems directly, only through decisions (docs/ch10-cooperative.md §4.6).
 """
 
 from __future__ import annotations
@@ -71,7 +71,7 @@ class ApplyRecord:
 
 @dataclass
 class SetpointBlend:
-    """The private correction ``c`` of spec §4.3 rule 4: ``c'' + 2 zeta_b w_b c' + w_b^2 c = 0``.
+    """The private correction ``c`` of docs/ch10-cooperative.md §4.3 rule 4: ``c'' + 2 zeta_b w_b c' + w_b^2 c = 0``.
 
     Integrated exactly per tick (matrix exponential), per axis.
     """
@@ -221,7 +221,7 @@ class Vehicle:
 
     def _receive_decision(self, dec: Decision, k: int) -> None:
         if self.ignore_stamps and dec.tick < k:
-            # ABLATION (spec §5 "stamp beats no stamp"): pretend the decision was stamped now
+            # ABLATION (docs/ch10-cooperative.md §5 "stamp beats no stamp"): pretend the decision was stamped now
             dec = replace(dec, tick=k)
         before = self.replica.X[self.i].copy()
         status = self.replica.insert(dec)

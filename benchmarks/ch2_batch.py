@@ -4,7 +4,7 @@ The search of ``ch2_open_reproductions.py`` runs many gain sets of Example 2.5.1
 Example 2.5.2 (S).  One Python-level RK4 loop over a batch of B configurations costs about as
 much as one configuration through :class:`refswarm.agents.control.compensator.AdaptiveCompensator`, so
 screening uses this file and every finalist is re-run through the real setup
-(``refswarm.missions.reproduce.ch2_setups``).  The algebra is spec §3.3 (variants V1, Λ = I, scalar
+(``refswarm.missions.reproduce.ch2_setups``).  The algebra is docs/ch02-saturation.md §3.3 (variants V1, Λ = I, scalar
 gains), with the sign correction F4, ``dx_r1`` in (2.38) (F3), the post-step amplitude clip of
 §3.4 and the Θr-singularity stop of §3.5 (a stopped configuration is frozen and flagged).
 ``check_against_reference`` compares it with the real implementation (run this file: it

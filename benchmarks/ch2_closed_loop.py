@@ -13,7 +13,7 @@ Run from the repository root::
    right-hand side (RK45, same tolerances).
 
 How the amplitude clip is expressed.  refswarm projects ``u`` onto ``|u_i| <= u_max`` after
-every full RK4 step (spec §3.4) and checks Theta_r there.  An adaptive solver has no post-step
+every full RK4 step (docs/ch02-saturation.md §3.4) and checks Theta_r there.  An adaptive solver has no post-step
 hook, so (2) and (3) integrate ``z -> rhs(t, P(z))`` where ``P`` clips the ``u`` block of the
 state: the dynamics always see the projected control (and Theorem 2.4.1 zeroes outward rates on
 the boundary), the integrated ``u`` may sit outside the bound by the solver's local error, and

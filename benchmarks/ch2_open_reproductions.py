@@ -3,7 +3,7 @@
 * Figure 2.6, Example 2.5.1 case E (u_max = 0.53, du_max = 2, 45 s): "close agreement" of x
   with x_d "as made possible by the saturation constraint".
 * Figure 2.8, Example 2.5.2 saturated (u_max = 1, du_max = 0.5, 20 s): regulation, target
-  ||x(20)||_inf <= 0.05 (spec §6.4).
+  ||x(20)||_inf <= 0.05 (docs/ch02-saturation.md §6.4).
 
 Usage (from the repository root; one simulation process at a time)::
 
@@ -94,7 +94,7 @@ def spacecraft_metrics(t: np.ndarray, X: np.ndarray) -> dict:
 
 # ------------------------------------------------------------------------------ finalists
 def _lienard_true_initial(theta2: float = -1.6) -> dict:
-    """Initial estimates equal to the true Theta* of spec §4.1 (a diagnostic, not printed data)."""
+    """Initial estimates equal to the true Theta* of docs/ch02-saturation.md §4.1 (a diagnostic, not printed data)."""
     Th = np.array([-4.0 + 1.0, theta2 - 2.0, 1.0, 2.0]) / 3.0
     T2 = np.zeros((2, 5))
     T2[1] = 3.0 * np.concatenate([-Th, [1.0]])
@@ -157,13 +157,13 @@ def run_spacecraft(setup) -> dict:
 
 
 #: Case E gain sets (k_lambda, T_r, Gamma_1 = Gamma_r = Gamma_2 = Gamma_3 unless split, K_u).
-E_PROPOSED = dict(k_lambda=1.0, Tr=1.0, Gamma=10.0, Ku=10.0)  # spec §4.1
+E_PROPOSED = dict(k_lambda=1.0, Tr=1.0, Gamma=10.0, Ku=10.0)  # docs/ch02-saturation.md §4.1
 E_BEST_RMS = dict(  # best of the T_r in [2, 20] random screen (stage E5), rounded
     k_lambda=27.0, Tr=2.3, Gamma1=0.6, Gamma_r=0.04, Gamma2=0.008, Gamma3=2.0, Ku=6.0
 )
 E_LOCKED = dict(k_lambda=10.0, Tr=10.0, Gamma=0.01, Ku=10.0)  # period-10-s lock, stage E4
 #: Spacecraft (S) gain sets.
-S_PROPOSED = dict(S.SPACECRAFT_GAINS)  # spec §4.2: Gamma1 = 10 I, others I
+S_PROPOSED = dict(S.SPACECRAFT_GAINS)  # docs/ch02-saturation.md §4.2: Gamma1 = 10 I, others I
 S_ALL_I = dict(k_lambda=1.0, Tr=1.0, Gamma1=1.0, Gamma_r=1.0, Gamma2=1.0, Gamma3=1.0, Ku=1.0)
 S_G1_SMALL = dict(S_ALL_I, Gamma1=0.1)  # only Gamma1 changed from "every gain I"
 S_BEST = dict(  # best of the focused random screen (stage S5), rounded

@@ -1,4 +1,4 @@
-"""Link impairment applied at the receiving end, in simulated time (DESIGN.md, spec §4.7).
+"""Link impairment applied at the receiving end, in simulated time (DESIGN.md, docs/ch10-cooperative.md §4.7).
 
 Each directed link ``(src, dst)`` has a fixed delay, a jitter (uniform in ``[0, jitter]``
 added to the delay) and a loss process:

@@ -114,7 +114,7 @@ class Decision:
 
     @property
     def order(self) -> tuple[int, int, int]:
-        """Total order of the log (spec §4.3): (stamp, issuer, sequence)."""
+        """Total order of the log (docs/ch10-cooperative.md §4.3): (stamp, issuer, sequence)."""
         return (self.tick, self.issuer, self.seq)
 
 

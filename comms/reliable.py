@@ -1,4 +1,4 @@
-"""Repair over a lossy link: aggregated acks, addressed repair, a measured lead (spec §4.7).
+"""Repair over a lossy link: aggregated acks, addressed repair, a measured lead (docs/ch10-cooperative.md §4.7).
 
 A reliable message (a global decision or a local report) is broadcast once.  Every further
 copy is a :class:`refswarm.comms.messages.Repair` addressed only to the vehicles that have not
@@ -23,7 +23,7 @@ last ack could have reached the issuer (copy tick - last ack tick >= the copy's 
 latency): that copy proves the ack was lost.  Unaddressed and plain duplicates are silent.
 
 The channel measures, from the ticks carried by ack sets and repairs (the time base is
-shared, spec §4.3 rule 1), the one-way link latency and the loss of its copies, and derives
+shared, docs/ch10-cooperative.md §4.3 rule 1), the one-way link latency and the loss of its copies, and derives
 the lead of ``lead_s: auto`` decisions (:meth:`LatencyEstimator.lead`).
 """
 

@@ -6,7 +6,7 @@ refswarm's processes talk over key expressions under ``refswarm/<run-id>/`` (DES
 an explicit loopback configuration (no multicast scouting), hands out publishers, subscribers
 that push into thread-safe :class:`Inbox` queues, and liveliness, and closes everything
 explicitly: a Zenoh session with callback subscribers that is not closed hangs its process at
-exit (``shared/notes/components.md``).  :class:`EmbeddedRouter` is the launcher's router-mode
+exit (seen with zenoh-python 1.x).  :class:`EmbeddedRouter` is the launcher's router-mode
 session, so that a team needs nothing installed beyond the Python package.
 """
 

@@ -222,7 +222,7 @@ def zero_dynamics(p: MarineParams, a: float, sig: np.ndarray, xr2: np.ndarray) -
 
 
 def zero_dynamics_jacobian(p: MarineParams, a: float, ue: float = 1.0) -> np.ndarray:
-    """Corrected Jacobian of (5.21)-(5.22) at the straight-line equilibrium (spec §5.4).
+    """Corrected Jacobian of (5.21)-(5.22) at the straight-line equilibrium (docs/ch05-06-marine.md §5.4).
 
     ``p = l dl2 + dl23 + ue (m2 - m1)``, ``q = l dl23 + dl3 + ue (l m1 + m23)``,
     ``delta = m5 - a m4``; (5.28)-(5.29) as printed are minus the second row, with

@@ -33,7 +33,7 @@ import numpy as np
 LAMBDA = 0.25 * np.array(
     [[1.0, 0.0, 2.0, 1.0], [1.0, -2.0, 0.0, -1.0], [1.0, 0.0, -2.0, 1.0], [1.0, 2.0, 0.0, -1.0]]
 )
-#: Its inverse (the columns of 4 Lambda are orthogonal), spec §1.4.
+#: Its inverse (the columns of 4 Lambda are orthogonal), docs/ch03-quadrotor.md §1.4.
 LAMBDA_INV = np.array(
     [[1.0, 1.0, 1.0, 1.0], [0.0, -1.0, 0.0, 1.0], [1.0, 0.0, -1.0, 0.0], [1.0, -1.0, 1.0, -1.0]]
 )
@@ -58,7 +58,7 @@ class QuadrotorParams:
     T : tuple of 4 floats
         Actuator time constants [s] (3.12).
     convention : {"L", "P"}
-        Model convention of spec §1.5.
+        Model convention of docs/ch03-quadrotor.md §1.5.
     """
 
     m: float = 6.0
@@ -163,7 +163,7 @@ def actuator_steady_state(params: QuadrotorParams, p2: np.ndarray) -> np.ndarray
 
 
 def hover_p2(params: QuadrotorParams) -> np.ndarray:
-    """PWM^2 of level hover at rest (spec §1.6): ``f_z / (4 gm^2 k)`` per motor, ``f_z = -s_T m g``.
+    """PWM^2 of level hover at rest (docs/ch03-quadrotor.md §1.6): ``f_z / (4 gm^2 k)`` per motor, ``f_z = -s_T m g``.
 
     With the example data this is -0.073575 (L) or +0.073575 (P) per motor.
     """
@@ -221,7 +221,7 @@ class Quadrotor:
         dx[3] = pr + (sf * qr + cf * rr) * tth
         dx[4] = cf * qr - sf * rr
         dx[5] = (sf * qr + cf * rr) / ct
-        # (3.8)-(3.11), parametrised by kappa_C and s_T (spec §1.3)
+        # (3.8)-(3.11), parametrised by kappa_C and s_T (docs/ch03-quadrotor.md §1.3)
         dx[6] = kc * (rr * v - qr * w) - g * st
         dx[7] = kc * (pr * w - rr * u) + g * ct * sf
         dx[8] = kc * (qr * u - pr * v) + g * ct * cf + p.s_T * fz / p.m

@@ -1,12 +1,12 @@
 """Desired trajectories of Chapter 10 with analytic first and second derivatives.
 
-The reference input (10.4) needs ``eta_d``, ``d eta_d/dt`` and ``d^2 eta_d/dt^2`` (spec §2.2),
+The reference input (10.4) needs ``eta_d``, ``d eta_d/dt`` and ``d^2 eta_d/dt^2`` (docs/ch10-cooperative.md §2.2),
 so every trajectory here is a small immutable object whose call ``traj(t)`` returns the triple
 ``(p, v, a)`` of arrays of shape ``(dim,)``.  Transitions between tasks use the quintic
-``sigma`` blend of spec §3 (C^2), which is also used for the log-ramp of beta (§3.1).
+``sigma`` blend of docs/ch10-cooperative.md §3 (C^2), which is also used for the log-ramp of beta (§3.1).
 
 Everything is a pure function of ``t`` (a float computed from an integer tick), so every
-replica evaluates the same bits (spec §4.5).
+replica evaluates the same bits (docs/ch10-cooperative.md §4.5).
 """
 
 from __future__ import annotations
@@ -178,7 +178,7 @@ class LawnMower(Trajectory):
     Starts at ``origin`` heading +x at constant ``speed``; after each leg it turns through a
     semicircle of diameter ``lane_spacing`` toward +y (or -y with ``side = -1``).  After
     ``legs`` legs the end point is held.  The acceleration jumps at leg/turn joints (C^1),
-    which the reference oscillator (10.1) filters (spec §2.2 asks for at least C^1).
+    which the reference oscillator (10.1) filters (docs/ch10-cooperative.md §2.2 asks for at least C^1).
     """
 
     origin: np.ndarray
@@ -253,7 +253,7 @@ class Offset(Trajectory):
 
 @dataclass(frozen=True, eq=False)
 class Blend(Trajectory):
-    """C^2 transition from ``old`` to ``new`` over ``[t_start, t_start + duration]`` (spec §3).
+    """C^2 transition from ``old`` to ``new`` over ``[t_start, t_start + duration]`` (docs/ch10-cooperative.md §3).
 
     ``eta_d = (1 - sigma) p + sigma q`` with ``u = (t - t_start) / duration``; derivatives by the
     product rule (``sigma`` has zero first and second derivative at both ends).
@@ -287,9 +287,9 @@ class Blend(Trajectory):
 
 
 def log_ramp(t: float, start: float, duration: float, v0: float, v1: float) -> float:
-    """``ln b(t) = ln v0 + (ln v1 - ln v0) sigma((t - start)/duration)`` (spec §3.1 Task 2).
+    """``ln b(t) = ln v0 + (ln v1 - ln v0) sigma((t - start)/duration)`` (docs/ch10-cooperative.md §3.1 Task 2).
 
-    A *step* in beta launches references at about 31 m/s (spec §3.1); the log ramp does not.
+    A *step* in beta launches references at about 31 m/s (docs/ch10-cooperative.md §3.1); the log ramp does not.
     Non-positive values fall back to a linear sigma ramp.
     """
     if duration <= 0.0 or t >= start + duration:

@@ -229,7 +229,7 @@ def initial_positions(
     centres: np.ndarray, radius: float, min_spacing: float, seed: int
 ) -> np.ndarray:
     """Uniform in a disc about each vehicle's initial desired point, with a minimum pairwise
-    spacing (spec §2.6: "random in a neighbourhood of the initial desired position").
+    spacing (docs/ch10-cooperative.md §2.6: "random in a neighbourhood of the initial desired position").
 
     Rejection sampling with ``numpy.random.default_rng([seed, 2006])`` (PCG64), vehicles in id
     order; the 3-D case samples the horizontal disc and keeps the centre's z.

@@ -122,7 +122,7 @@ class VehicleSpec(_M):
 
 
 class InitialSpec(_M):
-    """Random initial reference positions (spec §2.6): a disc about the first desired point."""
+    """Random initial reference positions (docs/ch10-cooperative.md §2.6): a disc about the first desired point."""
 
     spread_radius: float = Field(3.0, ge=0, le=1e5, description="m")
     min_spacing: float = Field(1.0, ge=0, le=1e4, description="m")

@@ -1,6 +1,6 @@
-"""Scoring a run: metrics of spec §5 and DESIGN.md, the pass criteria, ``score.json``.
+"""Scoring a run: metrics of docs/ch10-cooperative.md §5 and DESIGN.md, the pass criteria, ``score.json``.
 
-The *canonical* trajectory ``X*`` (spec §4.2) is recomputed after the run by a fresh replica
+The *canonical* trajectory ``X*`` (docs/ch10-cooperative.md §4.2) is recomputed after the run by a fresh replica
 that holds the complete decision log from the start and keeps its whole history; every
 vehicle's stored replica history is compared with it element by element.
 
@@ -38,7 +38,7 @@ METRIC_KEYS = (
     "baseline_broadcast_bytes",
     "saturation_violations",
 )
-#: Further metrics (spec §5 claims) that criteria may use.
+#: Further metrics (docs/ch10-cooperative.md §5 claims) that criteria may use.
 EXTRA_KEYS = (
     "bandwidth_saving",
     "replicas_bit_identical",

@@ -8,11 +8,11 @@ For plants of the class (2.1), ``dx = f(x) + B u`` with ``f`` and ``B`` unknown,
 with the update laws (2.42)-(2.45), the augmented reference (2.31) and the closed-form
 derivative (2.35)-(2.38) of ``u_d``.  Theorem 2.4.1 keeps ``|u_i| <= u_max`` and
 ``|du_i/dt| <= du_max`` by recomputing the reference input (2.67)-(2.74), see
-:mod:`refswarm.agents.control.saturation`.  The algebra follows the spec's §3.3 step by step, with the
+:mod:`refswarm.agents.control.saturation`.  The algebra follows docs/ch02-saturation.md §3.3 step by step, with the
 sign correction F4 (``H`` is ``f_c`` viewed as a function of ``r``), the dot restorations F1/F3
 (``dx_r1`` in (2.38)) and the Lyapunov weight ½ on the Theta2 term (F5).
 
-Variants (spec §3.7):
+Variants (docs/ch02-saturation.md §3.7):
 
 * ``"V0"`` Theorem 2.3.1, no limits (``u_max = du_max = inf`` is forced);
 * ``"V1"`` Theorem 2.4.1;

@@ -104,7 +104,7 @@ class ReferenceModel:
 
 
 class ExactInversion:
-    """Exact-inversion reference input of spec §3.6 (flag F17), with ``B_r^+`` computed once.
+    """Exact-inversion reference input of docs/ch02-saturation.md §3.6 (flag F17), with ``B_r^+`` computed once.
 
     ``__call__(x_d, dx_d, ddx_d)`` returns ``(x_r2d, r_d)`` such that ``[x_d; x_r2d]`` solves
     (2.31) with input ``r_d``: ``x_r2d = B_r^+ (dx_d - A_r x_d)`` and ``r_d = x_r2d + T_r dx_r2d``.
@@ -125,5 +125,5 @@ class ExactInversion:
 def desired_reference_input(
     ref: ReferenceModel, xd: np.ndarray, dxd: np.ndarray, ddxd: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One-off form of :class:`ExactInversion` (spec §3.6)."""
+    """One-off form of :class:`ExactInversion` (docs/ch02-saturation.md §3.6)."""
     return ExactInversion(ref)(np.asarray(xd), np.asarray(dxd), np.asarray(ddxd))

@@ -4,16 +4,16 @@ All laws steer the tracking errors ``e1 = [e_d, beta]`` (5.7)-(5.8) to ``(a, 0)`
 reference point ``x_r1`` is held at distance ``a`` dead ahead of the centre of gravity.
 ``beta`` uses the standard ``atan2(dy, dx)`` (AMB-5: the printed argument order is swapped).
 
-Quantities (spec §4), computed in plain floats on the hot path:
+Quantities (docs/ch05-06-marine.md §4), computed in plain floats on the hot path:
 
 - ``gamma = [sin^2(beta/2) + e_d - a, sin(beta)/2]`` and ``J_s(beta) gamma`` (5.12)-(5.13);
 - ``q2_des = -g1 e_d J_s(beta) gamma`` (5.13);
 - the true virtual velocity ``q2 = phi0(nu) = J_s^T(psi) x_r2 + B_e(e1) nu`` (5.11), (AMB-16);
 - ``phi2 = -dq2_des/dt = g1 J_s(beta)(K + [gamma S^T gamma]) J_s^T(beta) q2`` (5.14) with the
   leading minus sign restored (AMB-6);
-- ``F = J_s^T(psi)(dx_r2/dt + r S x_r2)`` (spec §4.4) with the reference (4.7).
+- ``F = J_s^T(psi)(dx_r2/dt + r S x_r2)`` (docs/ch05-06-marine.md §4.4) with the reference (4.7).
 
-Amplitude saturation (spec §9.6, the Chapter-2 method for a static law): every law here is
+Amplitude saturation (docs/ch05-06-marine.md §9.6, the Chapter-2 method for a static law): every law here is
 ``tau = tau_0 - A F`` and F is affine in the reference input ``r_s`` through
 ``J_s^T(psi) omega0^2 r_s``; the clipped command is produced exactly by the reference input
 ``r_s = r_sd + K_s^{-1}(sat(tau*) - tau*)`` with ``K_s^{-1} = -omega0^{-2} J_s(psi) A^{-1}``
@@ -148,7 +148,7 @@ def saturate(
     ref: ReferenceParams,
     limits: tuple[float, float] | None,
 ) -> tuple[float, float, float, float, float, float, bool]:
-    """Clip ``tau*`` and return ``(tau1, tau2, rs1, rs2, dF1, dF2, saturated)`` (spec §9.6).
+    """Clip ``tau*`` and return ``(tau1, tau2, rs1, rs2, dF1, dF2, saturated)`` (docs/ch05-06-marine.md §9.6).
 
     ``a_mat`` is ``A`` of ``tau = tau_0 - A F`` as ``(a11, a12, a21, a22)`` (or a 2x2 array);
     ``dF`` is the change of F caused by the modified reference input, which the caller adds to

@@ -3,7 +3,7 @@
 - :class:`Chapter5Law`: (5.17), the known-model law, with ``dq2_des/dt`` of (5.14) sign-fixed
   (AMB-6).  ``placement="ch5"`` is (5.17) (``+ e2 + G2^{-1} J_s gamma``); ``"6.4"`` is the
   Section 6.4 placement (``+ G2 e2 + J_s gamma``), which avoids the singular curve in the
-  Section 6.4 circle scenario (spec §4.5, §12.4).
+  Section 6.4 circle scenario (docs/ch05-06-marine.md §4.5, §12.4).
 - :class:`DirectAdaptive`: Section 6.2, Algorithm A, (6.10)-(6.13) = Theorem 4.3.2 with
   ``sigma = phi1(nu)`` (an exact basis, so sigma-modification 0 by default, Remark 4.3.4).
   ``tau = -Lambda(Theta w + W sigma)``; Lambda = ``lam * I2`` with ``lam = -1`` by default
@@ -15,7 +15,7 @@
   ``known=True`` is the known-parameter DSC law (6.22).
 
 All laws are ``tau = tau_0 - A F`` (A the 2x2 returned with it) so the amplitude limits act
-through the reference input (spec §9.6, :func:`refswarm.agents.control.marine_common.saturate`).
+through the reference input (docs/ch05-06-marine.md §9.6, :func:`refswarm.agents.control.marine_common.saturate`).
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ Predictor (6.33) ``dnu_hat/dt = Theta1 phi1(nu) + tau_d Theta2v + u_p``, predict
 
 with the exact reading of the lost hats (AMB-17): ``r_hat = nu_hat[2]`` multiplies
 ``S phi0(nu)`` and ``phi2 = -dq2_des/dt`` uses the true ``q2 = phi0(nu)``; then (6.44)
-``de2_hat/dt = -J_s(beta) gamma - G2 e2_hat`` holds exactly (also while saturated, spec §9.6).
+``de2_hat/dt = -J_s(beta) gamma - G2 e2_hat`` holds exactly (also while saturated, docs/ch05-06-marine.md §9.6).
 ``variant="literal"`` uses ``r S phi0(nu_hat)`` and ``phi2`` along ``phi0(nu_hat)``.
 
 Updates (6.42)-(6.43): ``dTheta1/dt = e_nu phi1^T Gamma1``, ``dTheta2v/dt = Gamma2 tau_d e_nu``

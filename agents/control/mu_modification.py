@@ -75,7 +75,7 @@ Parameters used for Example 2.5.3 (``MuModDesign`` defaults)
 ``u_max``                  0.94        dissertation, Ex. 2.5.3
 initial estimates          kx = 0, kr = 5, theta = 0, ku = 0; x_ref(0) = x(0) = 0
                                        [guessed] after the dissertation's Theta_r(0) = 5
-``r(t)``                   ``(dx_d/dt - a_ref x_d)/b_ref`` (exact inversion, as spec §3.6)
+``r(t)``                   ``(dx_d/dt - a_ref x_d)/b_ref`` (exact inversion, as docs/ch02-saturation.md §3.6)
 =========================  ==========  =====================================================
 
 Rate limits

@@ -3,7 +3,7 @@
 Chapter 3 controls roll, pitch, yaw and altitude only.  This cascade turns a desired NED
 position, velocity and acceleration (what a team reference or a MAVLink position target
 provides) into roll and pitch targets for the inner Theorem 3.3.1 controller, using the
-translational model ``d^2 eta_1/dt^2 = g e_3 - f J_1(eta_2) e_3`` (spec §6, exact in
+translational model ``d^2 eta_1/dt^2 = g e_3 - f J_1(eta_2) e_3`` (docs/ch03-quadrotor.md §6, exact in
 convention P) with the specific thrust ``f``:
 
 1. ``a_c = a_d + k_v (v_d - v) + k_p (p_d - p)`` per NED axis (``a_D`` only for the tilt);
@@ -14,7 +14,7 @@ convention P) with the specific thrust ``f``:
 4. ``theta_c = atan2(-a_x, g - a_D)``, ``phi_c = atan2(a_y, sqrt(a_x^2 + (g - a_D)^2))``.
 
 The inner loop's reference system (form R12) is driven by these targets directly
-(derivative option E2 of spec §6): the reference oscillator acts as the prefilter, so no
+(derivative option E2 of docs/ch03-quadrotor.md §6): the reference oscillator acts as the prefilter, so no
 derivative of the commands is needed.  The cascade carries no stability proof.
 """
 
@@ -37,7 +37,7 @@ class PositionLoopGains:
     kpz, kvz : float
         Vertical gains, used only to compute the tilt (the inner loop tracks ``z_d`` itself).
     tilt_max : float
-        Largest commanded tilt [rad] (spec §6 step 3: well away from the J_3 singularity).
+        Largest commanded tilt [rad] (docs/ch03-quadrotor.md §6 step 3: well away from the J_3 singularity).
     min_lift : float
         Lower bound on ``(g - a_D) / g`` (the vehicle never asks for free fall to tilt).
     g : float
@@ -71,7 +71,7 @@ def attitude_targets(
     vel_d: np.ndarray,
     acc_d: np.ndarray,
 ) -> tuple[float, float, float]:
-    """Roll and pitch targets ``(phi_c, theta_c)`` and the tilt of the command (spec §6).
+    """Roll and pitch targets ``(phi_c, theta_c)`` and the tilt of the command (docs/ch03-quadrotor.md §6).
 
     Parameters
     ----------

@@ -4,7 +4,7 @@ The controller makes roll, pitch, yaw and a scaled altitude ``k_sz z`` follow a 
 system of four second-order oscillators (3.14)-(3.23), by backstepping with dynamic surface
 control (DSC filters ``chi_1``, ``chi_2``) and two adaptive laws ``Theta_1``, ``Theta_2``.
 Equations are those rebuilt in spec ch03 §3 (the printed text lost dots, hats and tildes);
-the typo register of spec §3.9 is applied, each correction cited where it is used:
+the typo register of docs/ch03-quadrotor.md §3.9 is applied, each correction cited where it is used:
 
 - C1  (3.35) carries ``J_3^T e_p`` (printed ``J_3^{-1} e_p``);
 - C2  ``T_2`` is 8 x 8 (here a vector of 8 time constants);
@@ -19,10 +19,10 @@ the typo register of spec §3.9 is applied, each correction cited where it is us
 - C11 the ``B`` of (3.28)-(3.29), (3.43)-(3.44) is the permutation ``Pi``;
 - C12 ``Theta_2^* = gm^-2 B_mix^-1 T [T^-1 | Pi^T M^-1 | I_4]`` (:func:`theta_star`).
 
-Reference forms (spec §2.4): ``"R8"`` is the text's (3.15) driven by ``r_s`` (needs ``r_s`` and
+Reference forms (docs/ch03-quadrotor.md §2.4): ``"R8"`` is the text's (3.15) driven by ``r_s`` (needs ``r_s`` and
 ``dr_s/dt``); ``"R12"`` adds the input lag ``dr/dt = T_r^{-1}(r_s - u_r)`` of Chapter 2 (2.31),
 which makes the command ``p2`` affine in ``r_s`` (:meth:`QuadrotorController.command_map`), the
-structure that Theorem 2.4.1's reference reshaping needs (spec §3.10).
+structure that Theorem 2.4.1's reference reshaping needs (docs/ch03-quadrotor.md §3.10).
 
 Controller state (92 + reference)::
 
@@ -139,7 +139,7 @@ def mass_matrix(params: QuadrotorParams, k_sz: float) -> np.ndarray:
 
 
 def theta_star(params: QuadrotorParams, k_sz: float) -> tuple[np.ndarray, np.ndarray]:
-    """True parameter matrices ``(Theta_1^*, Theta_2^*)`` of spec §4 for the model ``params``.
+    """True parameter matrices ``(Theta_1^*, Theta_2^*)`` of docs/ch03-quadrotor.md §4 for the model ``params``.
 
     ``Theta_1^* = [diag(i_z - i_y, i_x - i_z, i_y - i_x, s_T m kappa_C) | M]`` (4 x 8) and
     ``Theta_2^* = gm^-2 B_mix^-1 T [T^-1 | Pi^T M^-1 | I_4]`` (4 x 12, typo C12).
@@ -191,7 +191,7 @@ def j3(phi: float, theta: float) -> np.ndarray:
 
 
 def j3_inverse_dot(phi: float, theta: float, dphi: float, dtheta: float) -> np.ndarray:
-    """``d/dt J_3^{-1}`` along ``(dphi, dtheta)`` (spec §3.3; independent of psi)."""
+    """``d/dt J_3^{-1}`` along ``(dphi, dtheta)`` (docs/ch03-quadrotor.md §3.3; independent of psi)."""
     sf, cf, st, ct = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta)
     cc = cf * ct
     return np.array(
@@ -276,7 +276,7 @@ class QuadrotorController:
         r_s0: np.ndarray | None = None,
         dr_s0: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Controller state at t = 0 with the DSC filters at their targets (spec §3.8).
+        """Controller state at t = 0 with the DSC filters at their targets (docs/ch03-quadrotor.md §3.8).
 
         ``chi_1(0)`` is set to the right-hand side of (3.27) so that ``alpha_1(0) = 0``; then,
         with that ``chi_1(0)``, ``chi_2(0)`` to the right-hand side of (3.32), so that
@@ -462,7 +462,7 @@ class QuadrotorController:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Controller rate and command: ``(dxc/dt, p2)`` for plant state ``x`` (16,).
 
-        ``r_s`` is the reference input; in R8 ``dr_s`` (its rate) is also needed (spec §2.2).
+        ``r_s`` is the reference input; in R8 ``dr_s`` (its rate) is also needed (docs/ch03-quadrotor.md §2.2).
         """
         xrefdd, xrefddd, dur = self._reference(xc, r_s, dr_s)
         core = self._core(xc, x, xrefdd)
@@ -489,7 +489,7 @@ class QuadrotorController:
         return self._pack(xc, core, xrefdd, dur, dth2), p2, _Sample(core, xrefdd, phi2, r_s, p2)
 
     def affine_map(self, xc: np.ndarray, sample: _Sample) -> tuple[np.ndarray, np.ndarray]:
-        """``(h0, H1)`` with ``p2 = h0 + H1 r_s`` at this sample (spec §3.10, R12).
+        """``(h0, H1)`` with ``p2 = h0 + H1 r_s`` at this sample (docs/ch03-quadrotor.md §3.10, R12).
 
         In R12 the reference input enters the command only through ``dx_r3/dt`` in
         ``phibar_2`` (3.38), so ``phi_2 = phi_2^0 + [0; 0; Q r_s]`` with
@@ -513,7 +513,7 @@ class QuadrotorController:
         return sample.p2 - sample.H1 @ sample.r_s, sample.H1
 
     def command_map(self, xc: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, _Sample]:
-        """R12 only: ``(h0, H1, sample)`` with ``p2 = h0 + H1 r_s`` (spec §3.10)."""
+        """R12 only: ``(h0, H1, sample)`` with ``p2 = h0 + H1 r_s`` (docs/ch03-quadrotor.md §3.10)."""
         _dxc, _p2, sample = self.evaluate_cached(xc, x, np.zeros(4))
         h0, H1 = self.affine_map(xc, sample)
         return h0, H1, sample

@@ -32,7 +32,7 @@ def sigma_star(u: np.ndarray, w: np.ndarray, u_max: float, du_max: float) -> np.
     -------
     ndarray
         Factors in [0, 1]: 0 on the amplitude boundary pushing outward (|u_i| >= u_max and
-        u_i w_i > 0, the boundary test of spec §3.4), ``du_max/|w_i|`` when the rate bound is
+        u_i w_i > 0, the boundary test of docs/ch02-saturation.md §3.4), ``du_max/|w_i|`` when the rate bound is
         exceeded, 1 otherwise; sigma* = sigma at w_i = 0 (flag F35).
     """
     if u.shape == (1,):  # scalar fast path, same rules

@@ -161,7 +161,7 @@ def _masked_max(values: np.ndarray, mask: np.ndarray) -> float | None:
 
 
 def run_metrics(run: Run) -> dict:
-    """Numbers that the acceptance criteria (spec §6) speak of."""
+    """Numbers that the acceptance criteria (docs/ch02-saturation.md §6) speak of."""
     lim = run.setup.controller.limits
     x, t = run.x, run.t
     m: dict = {

@@ -1,4 +1,4 @@
-"""The printed data of Examples 2.5.1-2.5.3 as ready-to-run closed loops (spec §4, §8).
+"""The printed data of Examples 2.5.1-2.5.3 as ready-to-run closed loops (docs/ch02-saturation.md §4, §8).
 
 Gains the dissertation does not print are the spec's PROPOSALS (flag F16), marked below.
 """
@@ -119,7 +119,7 @@ class Setup:
 
 
 # ---------------------------------------------------------------- Example 2.5.1 (Lienard)
-#: Limits (u_max, du_max) and horizons of the sub-cases A-F (spec §4.1).
+#: Limits (u_max, du_max) and horizons of the sub-cases A-F (docs/ch02-saturation.md §4.1).
 LIENARD_CASES = {
     "A": dict(limits=(INF, INF), horizon=15.0, variant="V0", task="regulation"),
     "B": dict(limits=(1.0, 2.0), horizon=15.0, variant="V1", task="regulation"),
@@ -130,12 +130,12 @@ LIENARD_CASES = {
     "F2": dict(limits=(4.0, 1.0), horizon=15.0, variant="V2", task="tracking", plant="F"),
 }
 
-#: PROPOSAL gains of spec §4.1 (prototype-tested): the dissertation prints none (F16).
+#: PROPOSAL gains of docs/ch02-saturation.md §4.1 (prototype-tested): the dissertation prints none (F16).
 LIENARD_GAINS = dict(k_lambda=1.0, Tr=1.0, Gamma=10.0, Ku=10.0)
 
 
 def lienard_true(plant: Lienard, theta_ref, b_r: float) -> TrueParameters:
-    """Ideal parameters of Example 2.5.1 (spec §4.1)."""
+    """Ideal parameters of Example 2.5.1 (docs/ch02-saturation.md §4.1)."""
     th_u = np.array([-plant.beta, plant.mu * plant.alpha])
     th_nl = np.array([-plant.gamma, -plant.mu])
     Theta = np.concatenate([np.asarray(theta_ref) - th_u, -th_nl]) / plant.b

@@ -5,7 +5,7 @@
 - ``ch3-quadrotor``: Scenario B (Gamma1 = I8, Gamma2 = 1e-6 I12, Theta(0) = Theta^*, L,
   k_sz = 0.1), integrated with scipy's adaptive RK45 (rtol 1e-6, atol 1e-8, max step 1 ms):
   the first ~10 ms are stiff (e_tau(0) ~ -1.5e4 N), fixed-step RK4 at 0.1 ms diverges there
-  (spec §5.4) and an adaptive step holds the transient at a cost of ~1.4e4 steps.  (Started
+  (docs/ch03-quadrotor.md §5.4) and an adaptive step holds the transient at a cost of ~1.4e4 steps.  (Started
   after the transient, RK4 at 1 ms still diverges at t = 14 s: the adaptive mode stiffens
   slowly while the estimates drift.)
 - ``ch3-quadrotor-position``: the flyable configuration (:mod:`refswarm.agents.quadrotor_flight`) with a
@@ -79,7 +79,7 @@ def run_example(adaptive: bool, convention: str = "L", horizon: float = HORIZON_
 
 
 def example_metrics(t: np.ndarray, z: np.ndarray, loop) -> dict:
-    """Tracking figures of spec §5.5 for a Section 3.4 run."""
+    """Tracking figures of docs/ch03-quadrotor.md §5.5 for a Section 3.4 run."""
     xd = np.array([desired(tt)[0] for tt in t])
     att_err = np.degrees(np.max(np.abs(z[:, 3:6] - xd[:, :3]), axis=1))
     z_err = np.abs(z[:, 2] - xd[:, 3])
@@ -205,7 +205,7 @@ def _example_run(out_dir: Path, adaptive: bool) -> dict:
             ),
         }
         title = "Figure 3.2, Scenario A: known parameters, convention L"
-    # figure-level criteria of spec §5.5 (both scenarios)
+    # figure-level criteria of docs/ch03-quadrotor.md §5.5 (both scenarios)
     crit["no angle beyond its initial 22.5 deg by > 0.5 deg"] = metrics["peak_angle_deg"] <= 23.0
     crit["initial altitude sag <= 0.1 m"] = metrics["initial_sag_m"] <= 0.1
     crit["overshoot of z_d = -10 m <= 0.3 m"] = metrics["min_z_m"] >= -10.3

@@ -6,7 +6,7 @@ G1 = G2 = G3 = 10 I4, the initial state (z = +10 m, 22.5 deg in each angle, at r
 initial reference (11.25 deg in each angle, z = 0, at rest) and the desired trajectory.
 Choices the text leaves open are the spec's proposals (§5.2): R8, T1 = T2 = 0.01,
 sigma = 0, Theta(0) = Theta^*, actuators at rest, third desired component (a/2) sin(bt),
-k_sz = 0.1 (L).  Scenario B lowers Gamma2 from the printed I12 to 1e-6 I12 (spec §5.4:
+k_sz = 0.1 (L).  Scenario B lowers Gamma2 from the printed I12 to 1e-6 I12 (docs/ch03-quadrotor.md §5.4:
 the printed rate makes the adaptive mode 1e4-1e11 rad/s).
 """
 
@@ -68,7 +68,7 @@ def example_loop(
     theta_scale: tuple[float, float] = (1.0, 1.0),
 ) -> ExampleLoop:
     """Scenario A (``adaptive=False``: Gamma = 0, Theta = Theta^*) or B (Gamma1 = I8,
-    Gamma2 = ``gamma2`` I12, Theta(0) = ``theta_scale`` * Theta^*) of spec §5.4."""
+    Gamma2 = ``gamma2`` I12, Theta(0) = ``theta_scale`` * Theta^*) of docs/ch03-quadrotor.md §5.4."""
     params = QuadrotorParams(convention=convention)
     if k_sz is None:
         k_sz = 0.1 if convention == "L" else -0.1

@@ -7,12 +7,12 @@
   substituted for the unknown vehicle "[110]" (DECIDE-1), Lambda = -I2 (AMB-4), no saturation
   needed (DECIDE-14); the literal Lambda = I2 is run as the documented deviation (AC-A5).
 - ``ch6-dsc-circle``: Algorithm B (Sec. 6.3), Lambda = diag(-1, 1), T = 0.1 I2, omega0 = 0.2,
-  zeta = 0.9 (DECIDE-7, 11).  Figures 6.3-6.4 do NOT reproduce (spec §7.2); the metrics hold the
+  zeta = 0.9 (DECIDE-7, 11).  Figures 6.3-6.4 do NOT reproduce (docs/ch05-06-marine.md §7.2); the metrics hold the
   findings AC-B1..B3 and the open target AC-B4.
 - ``ch6-indirect-circle`` / ``ch6-indirect-octomorphic``: Algorithm C (Sec. 6.4), l = 1,
   theta22(0) = +0.1 (AMB-20), per-component projection (DECIDE-9), |tau_i| <= 30 through the
-  reference input (spec §9.6), RK4 at h = 1 ms.  The eight also runs a = 0.3 (AC-C11, ``_b``
-  columns) because a = 0.2 enters a saturated oscillation (spec §9.5).
+  reference input (docs/ch05-06-marine.md §9.6), RK4 at h = 1 ms.  The eight also runs a = 0.3 (AC-C11, ``_b``
+  columns) because a = 0.2 enters a saturated oscillation (docs/ch05-06-marine.md §9.5).
 
 Figures plot y (East) horizontally and x (North) vertically, as the dissertation does.
 """
@@ -84,7 +84,7 @@ def indirect_loop(
 
 
 def chapter5_loop(a: float = 0.3, placement: str = "6.4", l: float = 1.0) -> MarineLoop:  # noqa: E741
-    """The known-parameter law (5.17) on the Sec. 6.4 circle (spec §12.4)."""
+    """The known-parameter law (5.17) on the Sec. 6.4 circle (docs/ch05-06-marine.md §12.4)."""
     p = squid2(l)
     g = TrackingGains(a=a, g1=10.0, g2=0.1, omega0=0.7, zeta=1.2)
     return MarineLoop(
@@ -439,7 +439,7 @@ def run_dsc(out_dir: Path) -> dict:
     _plot(
         out_dir,
         tr,
-        "Sec. 6.3 DSC direct adaptive, circle (NOT reproduced, spec §7.2)",
+        "Sec. 6.3 DSC direct adaptive, circle (NOT reproduced, docs/ch05-06-marine.md §7.2)",
         ["Theta1", "Theta2", "Theta3", "Theta4", "chi1", "chi2"],
     )
     write_metrics(out_dir / "metrics.json", m)

@@ -10,7 +10,7 @@ import numpy as np
 from refswarm.dynamics.team_reference import ReferenceParameters
 from scipy.spatial.distance import pdist
 
-#: Distance floor of the force evaluation (spec §2.4): only prevents division by zero.
+#: Distance floor of the force evaluation (docs/ch10-cooperative.md §2.4): only prevents division by zero.
 D_FLOOR = 1e-3
 #: Above this team size the pair sums use the condensed (upper-triangle) form.
 DENSE_MAX_N = 24
@@ -55,7 +55,7 @@ def limit_acceleration(
 
     EXTENSION (not in Chapter 10, whose simulations assume perfect tracking): the
     reference systems are given the vehicles' limits so that what they ask is flyable
-    (spec §1.6: the separation "can be adjusted in function of the tracking performance").
+    (docs/ch10-cooperative.md §1.6: the separation "can be adjusted in function of the tracking performance").
     With ``a`` the acceleration of (10.1)+(10.4)+(10.7)+(10.8), optionally minus the speed
     governor ``g = accel_max (|v|/v_max)^8 v/|v|`` (negligible below ``v_max``: 4 % of
     ``accel_max`` at 0.67 ``v_max``; it equals ``accel_max`` at ``v_max``),
@@ -65,7 +65,7 @@ def limit_acceleration(
     so ``|a_lim| < a_max`` always, ``a_lim = a (1 - O((|a|/a_max)^4))`` for small ``a``
     (0.3 % smaller at a third of ``a_max``), and the map is C^infinity.  Only
     multiplications, additions, divisions and ``sqrt`` (correctly rounded in IEEE 754) are
-    used, in a fixed order, so every replica computes the same bits (spec §4.5).  The speed
+    used, in a fixed order, so every replica computes the same bits (docs/ch10-cooperative.md §4.5).  The speed
     limit is soft: under a push much larger than ``a_max`` the speed settles where the
     governor balances it (1.8 ``v_max`` for a push of 100 ``a_max``).
     """
@@ -170,7 +170,7 @@ def closing_damping_force(
     position-only law (10.7) is steep only below about 1 m, and a 5 m/s head-on crossing
     needs about 3 m to stop at 2 m/s^2 per vehicle.  Separating pairs are not touched.  The
     pair terms are antisymmetric (``s_ji = s_ij``, ``u_ji = -u_ij``), so the forces sum to
-    zero and the centroid property (spec §2.2) is kept.
+    zero and the centroid property (docs/ch10-cooperative.md §2.2) is kept.
     """
     diff = pos[:, None, :] - pos[None, :, :]
     dv = vel[:, None, :] - vel[None, :, :]
@@ -191,7 +191,7 @@ def obstacle_force(
     ``gamma (1/d^2 - 1/R_o^2)`` along the unit vector from the obstacle to the reference,
     for ``d < R_o`` (``None`` when no obstacle is in range: the force is zero); ``obstacles``
     is (m, dim) (an a-priori map, activated by the reference's
-    own distance, so every replica evaluates it identically: spec §2.5).
+    own distance, so every replica evaluates it identically: docs/ch10-cooperative.md §2.5).
     """
     if obstacles.shape[0] == 0:
         return None

@@ -99,16 +99,22 @@ def _max_speed_after_spread(ramp_s):
 def test_beta_change_is_ramped_and_a_step_would_launch_the_references():
     v_ramp, side = _max_speed_after_spread(3.0)
     v_step, _ = _max_speed_after_spread(0.0)
-    assert v_ramp <= 1.7  # spec §3.1: the 3 s log ramp keeps them at <= 1.4-1.6 m/s
-    assert v_step > 10.0  # spec §3.1: a step launched references at 31 m/s
-    assert side == pytest.approx(2.0, abs=0.1)  # spread-task side 2.00 m (spec §2.7)
+    assert (
+        v_ramp <= 1.7
+    )  # docs/ch10-cooperative.md §3.1: the 3 s log ramp keeps them at <= 1.4-1.6 m/s
+    assert v_step > 10.0  # docs/ch10-cooperative.md §3.1: a step launched references at 31 m/s
+    assert side == pytest.approx(
+        2.0, abs=0.1
+    )  # spread-task side 2.00 m (docs/ch10-cooperative.md §2.7)
 
 
 def test_centroid_follows_the_desired_point():
     rep = Replica(_plan(), 10)
     rep.advance_to(2000)
     centroid = rep.X[:, :2].mean(axis=0)
-    assert np.linalg.norm(centroid - np.array([20.0, 0.0])) < 1e-3  # spec §2.2 (3e-6 m)
+    assert (
+        np.linalg.norm(centroid - np.array([20.0, 0.0])) < 1e-3
+    )  # docs/ch10-cooperative.md §2.2 (3e-6 m)
 
 
 def test_acceleration_limit_is_smooth_bounded_and_nearly_identity_when_small():

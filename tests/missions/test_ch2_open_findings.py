@@ -61,7 +61,9 @@ def _zero_crossing_period(t, x, t0):
 def _case_e_true_start_on_xd(horizon: float):
     """Case E with the true Theta* as initial estimates, started on the desired trajectory."""
     s = S.lienard("E", gains=dict(Tr=0.1, Gamma=1e-3, Ku=10.0), h=H, horizon=horizon)
-    Th = np.array([-3.0, -3.6, 1.0, 2.0]) / 3.0  # Theta* for theta_ref = [-4, -1.6] (spec §4.1)
+    Th = (
+        np.array([-3.0, -3.6, 1.0, 2.0]) / 3.0
+    )  # Theta* for theta_ref = [-4, -1.6] (docs/ch02-saturation.md §4.1)
     T2 = np.zeros((2, 5))
     T2[1] = 3.0 * np.concatenate([-Th, [1.0]])
     ini = CompensatorInitial(

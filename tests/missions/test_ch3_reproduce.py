@@ -78,7 +78,7 @@ def test_scenario_a_known_parameters(known):
     header, c = _read(out / "trajectory.csv")
     assert header == EXAMPLE_COLUMNS
     t, att, ez = _tracking(c)
-    # spec §5.5 Scenario A, tightened to this reproduction (observed in brackets)
+    # docs/ch03-quadrotor.md §5.5 Scenario A, tightened to this reproduction (observed in brackets)
     assert att[t >= 1.2].max() < 1.0  # [0.40]
     assert att[t >= 2.0].max() < 0.08  # [0.038]
     assert att[t >= 3.0].max() < 0.005  # [0.0021]

@@ -1,4 +1,4 @@
-"""Chapter 2 examples against the acceptance criteria (spec §6.2-§6.5), tightened to what this
+"""Chapter 2 examples against the acceptance criteria (docs/ch02-saturation.md §6.2-§6.5), tightened to what this
 reproduction achieves (the spec prototype's values in brackets where they differ)."""
 
 from dataclasses import replace

@@ -1,4 +1,4 @@
-"""Smaller scenarios: vehicle loss and re-forming (spec §3.4), 3-D teams, replica checksums."""
+"""Smaller scenarios: vehicle loss and re-forming (docs/ch10-cooperative.md §3.4), 3-D teams, replica checksums."""
 
 import numpy as np
 from refswarm.missions.build import build
@@ -44,7 +44,7 @@ def test_vehicle_loss_is_a_decision_and_the_survivors_reform():
     live = [v for v in res.scenario.vehicles if not v.lost]
     state = live[0].replica.state
     assert not state.active[3] and state.active[:3].all()
-    # survivors re-form a triangle with the spread spacing (spec §3.4: >= 1.8 m after 10 s)
+    # survivors re-form a triangle with the spread spacing (docs/ch10-cooperative.md §3.4: >= 1.8 m after 10 s)
     X = live[0].replica.X[:3, :2]
     d = np.linalg.norm(X[:, None] - X[None], axis=-1)[np.triu_indices(3, 1)]
     assert d.min() >= 1.8

@@ -1,4 +1,4 @@
-"""Algebra of Theorems 2.3.1 / 2.4.1 (spec §6.1 D3-D5, §6.2 L3)."""
+"""Algebra of Theorems 2.3.1 / 2.4.1 (docs/ch02-saturation.md §6.1 D3-D5, §6.2 L3)."""
 
 import numpy as np
 import pytest

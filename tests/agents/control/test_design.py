@@ -1,4 +1,4 @@
-"""Riccati design (2.6)-(2.7) and the printed P, K of Examples 2.5.1-2.5.3 (spec §6.1 D1-D2)."""
+"""Riccati design (2.6)-(2.7) and the printed P, K of Examples 2.5.1-2.5.3 (docs/ch02-saturation.md §6.1 D1-D2)."""
 
 import numpy as np
 import pytest

@@ -30,7 +30,7 @@ def _win(tr, t0, t1=math.inf):
 def _law_excess(tr, path="circle", **kw):
     """Largest relative excess over tau_max of the law's OWN command at every saturated sample.
 
-    The clip acts through the reference input (spec §9.6): the law evaluated again at the
+    The clip acts through the reference input (docs/ch05-06-marine.md §9.6): the law evaluated again at the
     logged reshaped ``r_s`` must produce the clipped command itself, not merely be clipped.
     """
     law = indirect_loop(path, **kw).controller
@@ -160,7 +160,7 @@ def test_indirect_eight_initial_error_and_a03_smooth():  # AC-C9, AC-C11
     assert -15 <= o["tau1"].min()
 
 
-def test_indirect_eight_a02_enters_saturated_oscillation():  # spec §9.5 deviation
+def test_indirect_eight_a02_enters_saturated_oscillation():  # docs/ch05-06-marine.md §9.5 deviation
     tr = run_case("indirect", 60.0, H, 25, path="eight", a=0.2)
     o = tr.outputs
     w = _win(tr, 20.0)
@@ -231,7 +231,9 @@ def test_known_dsc_converges_stern_first_below_a_s():  # AC-B2
 
 
 @pytest.mark.parametrize("T", [0.1, 1.0, 5.0])
-def test_known_dsc_fails_above_a_s(T):  # AC-B3: the structural instability of spec §7.2
+def test_known_dsc_fails_above_a_s(
+    T,
+):  # AC-B3: the structural instability of docs/ch05-06-marine.md §7.2
     tr = run_case("dsc", 70.0, H, 25, a=0.6, known=True, T=T)
     o = tr.outputs
     failed = tr.diverged is not None or (
@@ -250,7 +252,9 @@ def test_chapter5_law_bow_first_above_a_s_and_singular_with_ch5_placement():
     assert abs(o["e_d"][-1, 0] - 0.3) < 1e-3 and abs(o["beta"][-1, 0]) < 1e-3
     assert tr.x[-1, 3] > 0.9  # bow-first
     sing = chapter5_loop(a=0.2, placement="ch5").run(5.0, 1e-3, every=10)
-    assert sing.diverged is not None and 1.0 < sing.diverged.t < 4.0  # spec §12.4: ~2.6 s
+    assert (
+        sing.diverged is not None and 1.0 < sing.diverged.t < 4.0
+    )  # docs/ch05-06-marine.md §12.4: ~2.6 s
 
 
 def test_circle_path_derivatives():

@@ -2,7 +2,7 @@
 
 Numbers are measured with the module's guessed parameters (mu = 10, delta = 5 % u_max,
 gains 15.5, q giving p = 0.1024); see its docstring.  Reference: the proposed law's RMS error
-over [10, 50] s is 0.281 (spec §6.5, §10).
+over [10, 50] s is 0.281 (docs/ch02-saturation.md §6.5, §10).
 """
 
 from __future__ import annotations
@@ -142,7 +142,7 @@ def test_rate_limit_degradation_claim_with_guessed_parameters(run_free, run_rate
 
     With mu = 10 and delta = 5 % u_max the µ-modified command is smooth enough that the
     rate-limited actuator costs only ~5 %: measured 0.3015 vs 0.2883 (ratio 1.046).  The
-    proposed law's own ratio is 0.280/0.281 (spec §10), so it still degrades less, but the
+    proposed law's own ratio is 0.280/0.281 (docs/ch02-saturation.md §10), so it still degrades less, but the
     dissertation's "significantly degraded" is not reproduced with these guessed parameters.
     """
     ratio = run_rate.rms_error() / run_free.rms_error()

@@ -224,7 +224,7 @@ def test_conventions_give_the_same_attitude_scenario_a():
 
 
 def test_scenario_b_with_perturbed_initial_estimates():
-    """Theta(0) = (0.8 Theta_1^*, 1.2 Theta_2^*): spec §5.4 observed 0.086 deg / 0.037 m."""
+    """Theta(0) = (0.8 Theta_1^*, 1.2 Theta_2^*): docs/ch03-quadrotor.md §5.4 observed 0.086 deg / 0.037 m."""
     from refswarm.missions.reproduce.ch3_setups import example_loop
     from scipy.integrate import solve_ivp
 

@@ -85,13 +85,13 @@ def test_tracking_recovers_after_saturation(reshaped):
 
 
 def test_plain_clipping_fails_where_reshaping_holds(reshaped):
-    """The finding of spec §5.4 in the flyable loop: clipping winds up and loses the vehicle."""
+    """The finding of docs/ch03-quadrotor.md §5.4 in the flyable loop: clipping winds up and loses the vehicle."""
     cfg, p2_c, err_c, _t, _lim, diverged, _veh = _fly("clip")
     lost = diverged is not None or err_c[-1] > 1.0
     assert lost
     # and the limit test above fails on it: the command leaves the box, only the clamp holds
     assert p2_c.max() > 1.5 * cfg.limits.p2_max or p2_c.min() < -0.5 * cfg.limits.p2_max
-    # the literal exact inverse of spec §3.10 recovers but with a metre-scale excursion
+    # the literal exact inverse of docs/ch03-quadrotor.md §3.10 recovers but with a metre-scale excursion
     _cfg, _p2, err_x, t_x, _lim, div_x, _veh = _fly("reshape-exact", horizon=5.0)
     _, _, err_r, t_r, _, _, _ = reshaped
     assert div_x is None

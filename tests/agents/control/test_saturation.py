@@ -1,4 +1,4 @@
-"""The sigma* table of (2.70)-(2.71) and the exact inverse of (2.73) (spec §6.1 D6)."""
+"""The sigma* table of (2.70)-(2.71) and the exact inverse of (2.73) (docs/ch02-saturation.md §6.1 D6)."""
 
 import numpy as np
 from hypothesis import given
