@@ -99,6 +99,11 @@ class Inbox:
             self._event.clear()
         return items
 
+    def newest(self):
+        """The last item queued (not taken), or None."""
+        with self._lock:
+            return self._items[-1] if self._items else None
+
     def wait(self, timeout: float) -> bool:
         """Block until something arrives (True) or ``timeout`` seconds pass (False)."""
         return self._event.wait(timeout)

@@ -212,6 +212,38 @@ def _close_bridge(bridge, vid: int) -> None:
         print(f"refswarm vehicle {vid}: MAVLink {bridge.summary_json()}", flush=True)
 
 
+class _StopOrSilent:
+    """Ends a wait for teammates' frames on a signal, or when the launcher has fallen silent
+    (its beat comes every 0.25 s): teammates killed with their launcher never send theirs, and
+    the watchdog is only checked between batches."""
+
+    def __init__(self, stop: threading.Event, clock, heard: float | None) -> None:
+        self.stop, self.clock, self.heard = stop, clock, heard
+
+    def is_set(self) -> bool:
+        if self.stop.is_set():
+            return True
+        last = self.clock.newest()
+        t = last.t if last is not None else self.heard
+        return t is not None and time.monotonic() - t > WATCHDOG_S
+
+
+def _wait_frames(ep, counts, stop, clock, heard) -> bool:
+    """Wait for the teammates' frames of a batch (as :meth:`ZenohEndpoint.wait_for`); False
+    when the launcher has fallen silent meanwhile (teammates killed with it never send
+    theirs), confirmed by one more :data:`WATCHDOG_CONFIRM_S` of silence."""
+    silent = _StopOrSilent(stop, clock, heard)
+    while not ep.wait_for(counts, stop=silent):
+        if stop.is_set() or not silent.is_set():
+            return True  # a signal (handled by the caller), or the usual wait timeout
+        clock.wait(WATCHDOG_CONFIRM_S)
+        last = clock.newest()
+        if last is None or time.monotonic() - last.t > WATCHDOG_S:
+            return False
+        silent.heard = last.t  # the launcher was only slow: wait on
+    return True
+
+
 class _Batch:
     """A validated ``tick`` message (nothing of the vehicle changes until it validates)."""
 
@@ -388,8 +420,13 @@ def _run_vehicle(args) -> int:
                 for vid, tick in job.lost:
                     if vid in scn.plan.ids:
                         ep.announce_lost(vid, tick)
-                if not args.realtime:
-                    ep.wait_for(job.counts, stop=stop)
+                if not args.realtime and not _wait_frames(ep, job.counts, stop, clock, heard):
+                    print(
+                        f"refswarm vehicle {args.id}: no authenticated message from the launcher "
+                        f"for {WATCHDOG_S:.0f} s: leaving",
+                        flush=True,
+                    )
+                    return 1
                 if job.spec:
                     checkpoint = _checkpoint(v, ep, k)
                     ep.speculative = True
