@@ -941,6 +941,10 @@ def _debug() -> bool:
 
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    if (sys.argv[1:] if argv is None else argv)[:1] == ["vehicle"]:
+        from refswarm.missions.lifetime import die_with_parent
+
+        die_with_parent()  # before the heavy imports: a launcher's death ends it at once
     if not _debug():  # numerical warnings of a failing mission are reported as its failure
         warnings.filterwarnings("ignore", category=RuntimeWarning)
     parser = build_parser()

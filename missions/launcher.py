@@ -40,7 +40,7 @@ Every control message is authenticated, bound to the run and numbered
 ``score.json["transport"]["control_rejections"]``.  With the embedded router, Zenoh's own
 user/password authentication and access control (:mod:`refswarm.comms.zenoh_security`) refuse
 any session without the run's credentials.  The launcher beats on ``beat`` every
-:data:`refswarm.missions.vehicle_process.BEAT_S`; its vehicles leave when the beat stops.
+:data:`refswarm.missions.lifetime.BEAT_S`; its vehicles leave when the beat stops.
 
 SIGINT / SIGTERM only set a flag; the run then lets the batch under way finish (at most
 :data:`INTERRUPT_GRACE_S`), asks every vehicle for its summary (at most
@@ -68,10 +68,11 @@ from types import SimpleNamespace
 import numpy as np
 from refswarm.comms.transport import TrafficStats
 from refswarm.missions.build import Overrides, build
+from refswarm.missions.lifetime import BEAT_S, PARENT_ENV, start_timeout
 from refswarm.missions.loader import load
 from refswarm.missions.records import VehicleRecord
 from refswarm.missions.runner import Monitor, Recorder, RunResult, observe, record, tail_start
-from refswarm.missions.vehicle_process import BEAT_S, KEY_ENV, PARENT_ENV, team_key
+from refswarm.missions.vehicle_process import KEY_ENV, team_key
 from refswarm.missions.wire import ControlReceiver, ControlSender, Rejections, wire_key
 
 MAX_BATCH_S = 0.5
@@ -150,12 +151,6 @@ class LaunchOptions:
     log_dir: Path | None = None
     python: str = sys.executable
     extra_args: dict[int, list[str]] = field(default_factory=dict)  # tests: bad arguments
-
-
-def start_timeout(n_vehicles: int, given: float | None = None) -> float:
-    """Seconds the launcher waits for every vehicle to join: ``given``, or 30 s plus 3 s per
-    vehicle (64 processes starting together took 125 s on 2 cores at a load average of 50)."""
-    return float(given) if given is not None else 30.0 + 3.0 * n_vehicles
 
 
 def prepare_kernels(env: dict, out=sys.stderr) -> str:

@@ -45,44 +45,19 @@ import time
 from pathlib import Path
 
 import numpy as np
+from refswarm.missions.lifetime import (
+    BEAT_S,
+    PARENT_ENV,
+    WATCHDOG_CONFIRM_S,
+    WATCHDOG_S,
+    die_with_parent,
+    parent_gone,
+    start_timeout,
+)
 
 KEY_ENV = "REFSWARM_KEY"
-#: The launcher's pid, in the environment of the vehicles it starts.
-PARENT_ENV = "REFSWARM_PARENT_PID"
-#: A vehicle that has heard its launcher once leaves after this long without an
-#: authenticated launcher message (the launcher beats every :data:`BEAT_S`).
-WATCHDOG_S = 2.0
-WATCHDOG_CONFIRM_S = 0.5
-BEAT_S = 0.25
 #: After a signal, how long the summary may take to be confirmed (``bye``).
 SIGNAL_BYE_S = 1.0
-_PR_SET_PDEATHSIG = 1
-
-
-def die_with_parent() -> bool:
-    """SIGTERM this process when the launcher that started it dies (Linux ``prctl``).
-
-    True if armed.  Closes the race with a parent that died before the call by comparing
-    ``getppid()`` with :data:`PARENT_ENV`."""
-    parent = os.environ.get(PARENT_ENV)
-    if not parent or not sys.platform.startswith("linux"):
-        return False
-    import ctypes
-
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        if libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0:
-            return False
-    except (OSError, AttributeError):
-        return False
-    if str(os.getppid()) != parent.strip():
-        os.kill(os.getpid(), signal.SIGTERM)  # orphaned already
-    return True
-
-
-def _parent_gone() -> bool:
-    parent = os.environ.get(PARENT_ENV)
-    return bool(parent) and str(os.getppid()) != parent.strip()
 
 
 def team_key(text: str | None) -> bytes:
@@ -190,7 +165,7 @@ def _await_bye(clock, recv, resend, timeout_s: float = 20.0, stop=None) -> None:
     end = time.monotonic() + timeout_s
     next_resend = time.monotonic() + 2.0
     while time.monotonic() < end and not (stop is not None and stop.is_set()):
-        if _parent_gone():
+        if parent_gone():
             return
         clock.wait(0.05)
         for item in clock.drain():
@@ -286,7 +261,9 @@ def _run_vehicle(args) -> int:
     def on_signal(signum, frame):  # only a flag: a handler that raises can escape a finally
         stop.set()
 
-    signal.signal(signal.SIGTERM, on_signal)
+    # SIGTERM keeps its default action until the loop starts: a launcher that dies (the
+    # parent-death signal, armed by the CLI before any heavy import) or stops the team while
+    # this vehicle is still starting ends it at once; there is nothing to hand over yet.
     signal.signal(signal.SIGINT, on_signal)
     die_with_parent()
     try:
@@ -320,6 +297,9 @@ def _run_vehicle(args) -> int:
         )
         return 2
     compute_below_link()
+    if stop.is_set():  # Ctrl-C while starting
+        bus.close()
+        return 0
     try:
         transport = ZenohTransport(bus, key, realtime=args.realtime)
         try:
@@ -352,9 +332,15 @@ def _run_vehicle(args) -> int:
         ready_cpu = time.process_time()
         next_ready = time.monotonic() + 1.0
         heard: float | None = None  # arrival time of the last authentic launcher message
+        patience = start_timeout(len(mission.team.vehicles))
+        give_up = time.monotonic() + patience  # a launcher never heard: it is not coming
         confirmed: float | None = None
         k = 0
         checkpoint = None
+
+        signal.signal(signal.SIGTERM, on_signal)
+        if parent_gone():  # it died while this vehicle was starting
+            stop.set()
 
         def send_summary(interrupted: bool = False) -> None:
             _close_bridge(bridge, args.id)  # before the launcher may end us
@@ -373,6 +359,12 @@ def _run_vehicle(args) -> int:
                     heard = item.t if heard is None else max(heard, item.t)
                     if channel == "clock":
                         accepted.append(msg[0])
+            if heard is None and time.monotonic() > give_up:
+                print(
+                    f"refswarm vehicle {args.id}: no launcher heard in {patience:.0f} s: leaving",
+                    flush=True,
+                )
+                return 1
             if not accepted and k == 0 and time.monotonic() > next_ready:
                 ack_tx.send(ready_head, ready_arr)  # started before the launcher listened
                 next_ready = time.monotonic() + 1.0
@@ -463,7 +455,7 @@ def _run_vehicle(args) -> int:
                 )
         # A signal: leave the summary we have for the launcher (an interrupted run is
         # scored from it) unless the launcher is gone.
-        if heard is not None and not _parent_gone():
+        if heard is not None and not parent_gone():
             send_summary(interrupted=True)
             _await_bye(clock, recv, lambda: None, timeout_s=SIGNAL_BYE_S)
         return 0

@@ -19,17 +19,6 @@ _here = _Path(__file__).resolve().parent
 if not (_here / "missions").is_dir() and (_here.parent / "missions" / "__init__.py").is_file():
     __path__.append(str(_here.parent))  # noqa: F821 - a package's __path__
 
-from refswarm.api import (  # noqa: E402
-    Mission,
-    MissionError,
-    RunResult,
-    list_missions,
-    list_reproductions,
-    load_mission,
-    reproduce,
-    run_mission,
-)
-
 __version__ = "0.1.0"
 
 __all__ = [
@@ -43,3 +32,17 @@ __all__ = [
     "reproduce",
     "run_mission",
 ]
+
+
+def __getattr__(name: str):
+    """The API is imported on first use (PEP 562): ``refswarm vehicle`` and the light
+    subcommands start without loading the mission builder."""
+    if name in __all__ and name != "__version__":
+        from refswarm import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'refswarm' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -18,6 +18,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 import zenoh  # noqa: E402,F401  (a hard dependency: a broken install fails, never skips)
@@ -32,7 +33,6 @@ from refswarm.missions.wire import ControlReceiver, ControlSender, pack, wire_ke
 
 from tests.missions.zenoh_helpers import (  # noqa: E402
     REJECTED,
-    ROOT,
     alive,
     cpu_hog,
     inproc,
@@ -183,63 +183,134 @@ def test_a_forged_alive_token_does_not_hide_a_frozen_vehicle(tmp_path):
     assert res.recorder.alive[-1].tolist() == [True, True, False, True]
 
 
+def _launch_orphan_test(tmp_path, run_id: str, endpoint: str, env: dict, by_hand: bool):
+    mission = str(LIBRARY / "target-detection.yaml")
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "refswarm", "run", mission, "--quiet", "--out", str(out)]
+    cmd += ["--zenoh-connect", endpoint, "--run-id", run_id]
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    log = open(tmp_path / "launcher.log", "w")  # noqa: SIM115 - the process holds it
+    launcher = subprocess.Popen(
+        cmd + (["--external", "4"] if by_hand else []),
+        env=env,
+        start_new_session=True,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+    )
+    log.close()
+    hand = None
+    if by_hand:
+        hand = subprocess.Popen(
+            [sys.executable, "-m", "refswarm", "vehicle", mission, "--id", "4"]
+            + ["--connect", endpoint, "--run-id", run_id],
+            env=env,
+            start_new_session=True,
+            **quiet,
+        )
+    return launcher, hand, out / "logs" / "team.json"
+
+
+def _vehicle_children(pid: int) -> list[int]:
+    """The launcher's children that already run ``refswarm vehicle`` (a cheap look-up:
+    this test must see them while they are still starting)."""
+    try:
+        kids = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+    except OSError:
+        return []
+    out = []
+    for kid in kids:
+        try:
+            if b"vehicle" in Path(f"/proc/{kid}/cmdline").read_bytes().split(b"\0"):
+                out.append(int(kid))
+        except OSError:
+            pass
+    return out
+
+
+def _gone_after_kill(launcher, pids: list[int]) -> tuple[float, list[int]]:
+    """SIGKILL the launcher; seconds until none of ``pids`` is alive, and who was left."""
+    os.kill(launcher.pid, signal.SIGKILL)
+    t = time.monotonic()
+    launcher.wait(5)
+    wait_until(lambda: not any(alive(p) for p in pids), 20)
+    return time.monotonic() - t, [p for p in pids if alive(p)]
+
+
+def _end(run_id: str, *procs) -> None:
+    for p in procs:
+        if p is not None and p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait(5)
+    for pid in vehicle_processes(run_id):
+        os.kill(pid, signal.SIGKILL)
+
+
 def test_a_killed_launcher_leaves_no_vehicle_whatever_an_outsider_declares(tmp_path):
     """An outsider holds ``alive/launcher``; the launcher (its own process, vehicles 1-3
-    its children, vehicle 4 started by hand as on another machine) is SIGKILLed.  The old
-    vehicles waited for the token to go: all orphaned.  Now the children die with their
-    parent (PR_SET_PDEATHSIG) and vehicle 4 when the launcher's authenticated beat stops:
-    every one within 3 s."""
-    key = bytes(range(32)).hex()
+    its children, vehicle 4 started by hand as on another machine) is SIGKILLed once the
+    team runs.  The old vehicles waited for the token to go: all orphaned.  Now the
+    children die with their parent (PR_SET_PDEATHSIG) and vehicle 4 when the launcher's
+    authenticated beat stops (2 s, confirmed by 0.5 s more): every one within 3 s, with a
+    CPU hog on both cores (measured 2.3-2.6 s)."""
+    key = bytes(range(32))
     run_id = "orphans"
-    out = tmp_path / "run"
-    env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1", REFSWARM_KEY=key)
-    mission = str(LIBRARY / "target-detection.yaml")
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", REFSWARM_KEY=key.hex())
+    rx = ControlReceiver(wire_key(key), run_id)
+    ran: list[int] = []
+
+    def team_runs() -> bool:  # vehicle 4 has acknowledged a batch: it hears the launcher
+        for item in acks.drain():
+            msg = rx.accept("ack", item.key, item.payload, sender=4)
+            if msg is not None and msg[0]["type"] == "ack":
+                ran.append(msg[0]["tick"])
+        return bool(ran)
+
     with EmbeddedRouter() as router:
         outsider = ZenohBus(run_id, connect=[router.endpoint])
         outsider.declare_alive("launcher")
-        launcher = subprocess.Popen(
-            [sys.executable, "-m", "refswarm", "run", mission, "--quiet", "--out", str(out)]
-            + ["--zenoh-connect", router.endpoint, "--run-id", run_id, "--external", "4"],
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-            start_new_session=True,
-        )
-        by_hand = subprocess.Popen(
-            [sys.executable, "-m", "refswarm", "vehicle", mission, "--id", "4"]
-            + ["--connect", router.endpoint, "--run-id", run_id],
-            env=env,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
-            start_new_session=True,
+        acks = outsider.subscribe("ack/4")
+        launcher, by_hand, team = _launch_orphan_test(
+            tmp_path, run_id, router.endpoint, env, by_hand=True
         )
         try:
-            team = out / "logs" / "team.json"
-            assert wait_until(team.exists, 180)
+            assert wait_until(team_runs, 180)
             pids = [*json.loads(team.read_text())["pids"].values(), by_hand.pid]
-            time.sleep(1.0)
             assert all(alive(p) for p in pids)
-            os.kill(launcher.pid, signal.SIGKILL)
-            t = time.monotonic()
-            launcher.wait(5)
-            gone = wait_until(lambda: not any(alive(p) for p in pids), 20)
-            took = time.monotonic() - t
-            left = [p for p in pids if alive(p)]
+            with cpu_hog():
+                took, left = _gone_after_kill(launcher, pids)
             print(f"after the launcher's SIGKILL every vehicle was gone in {took:.2f} s")
-            # No orphan is the property.  The issue asks for 3 s: alone this takes about 2.6 s
-            # (the hand-started vehicle's 2 s watchdog + 0.5 s confirmation), but twice under
-            # the full suite on 2 cores some vehicle outlived 5 s (cause not found, see the
-            # closing note of issue 13), so the bound here is 15 s.
-            assert gone and took < 15.0, (took, left, by_hand.poll())
+            assert not left and took < 3.0, (took, left, by_hand.poll())
             assert by_hand.wait(1) == 1  # it left because the launcher fell silent
         finally:
-            for p in (launcher, by_hand):
-                if p.poll() is None:
-                    os.killpg(p.pid, signal.SIGKILL)
-                    p.wait(5)
-            for pid in vehicle_processes(run_id):
-                os.kill(pid, signal.SIGKILL)
+            _end(run_id, launcher, by_hand)
             outsider.close()
+
+
+def test_a_launcher_killed_while_its_vehicles_start_takes_them_at_once(tmp_path):
+    """The launcher is SIGKILLed as soon as it has started its vehicles, with a CPU hog on
+    both cores so that they are still importing and building.  The old vehicles armed the
+    parent-death signal only after their imports and then, flagged, finished building,
+    opened the session and only then left: seconds under load (the cause of this file's
+    killed-launcher test failing under the full suite).  Now the signal is armed first
+    thing and keeps its default action until the vehicle runs: each child ends within 3 s
+    (measured 0.6 s: the interpreter starting; the old code took 5.3 s).  ``team.json`` is written once all have joined: it is not there
+    yet."""
+    run_id = "starting"
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    with EmbeddedRouter() as router, cpu_hog(4):
+        launcher, _, team = _launch_orphan_test(
+            tmp_path, run_id, router.endpoint, env, by_hand=False
+        )
+        try:
+            started = wait_until(lambda: len(_vehicle_children(launcher.pid)) == 3, 180, 0.002)
+            assert started, (tmp_path / "launcher.log").read_text()[-2000:]
+            pids = _vehicle_children(launcher.pid)
+            took, left = _gone_after_kill(launcher, pids)
+            print(f"vehicles still starting were gone {took:.2f} s after the SIGKILL")
+            assert not left and took < 3.0, (took, left)
+            assert not team.exists()
+        finally:
+            _end(run_id, launcher)
 
 
 def test_with_access_control_an_outsider_is_refused_and_a_vehicle_keeps_to_its_keys(tmp_path):

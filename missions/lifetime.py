@@ -1,0 +1,67 @@
+"""How long a vehicle process lives: tied to its launcher, never outliving it.
+
+A light module (standard library only), so that ``refswarm vehicle`` can arm the parent-death
+signal before its heavy imports: a launcher killed while its vehicles are still starting
+takes them with it at once (docs/control-plane.md).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+
+#: The launcher's pid, in the environment of the vehicles it starts.
+PARENT_ENV = "REFSWARM_PARENT_PID"
+#: A vehicle that has heard its launcher once leaves after this long without an
+#: authenticated launcher message (the launcher beats every :data:`BEAT_S`).
+WATCHDOG_S = 2.0
+WATCHDOG_CONFIRM_S = 0.5
+BEAT_S = 0.25
+_PR_SET_PDEATHSIG = 1
+
+
+def start_timeout(n_vehicles: int, given: float | None = None) -> float:
+    """Seconds the launcher waits for every vehicle to join: ``given``, or 30 s plus 3 s per
+    vehicle (64 processes starting together took 125 s on 2 cores at a load average of 50).
+    A vehicle that has never heard its launcher leaves after the same time."""
+    return float(given) if given is not None else 30.0 + 3.0 * n_vehicles
+
+
+def die_with_parent() -> bool:
+    """SIGTERM this process when the launcher that started it dies (Linux ``prctl``).
+
+    True if armed.  Closes the race with a parent that died before the call by comparing
+    ``getppid()`` with :data:`PARENT_ENV`.  Called first thing, while SIGTERM still has its
+    default action, a launcher's death ends a starting vehicle at once."""
+    parent = os.environ.get(PARENT_ENV)
+    if not parent or not sys.platform.startswith("linux"):
+        return False
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0:
+            return False
+    except (OSError, AttributeError):
+        return False
+    if parent_gone():
+        os.kill(os.getpid(), signal.SIGTERM)  # orphaned already
+    return True
+
+
+def parent_gone() -> bool:
+    """True when this process was started by a launcher (:data:`PARENT_ENV`) that is gone."""
+    parent = os.environ.get(PARENT_ENV)
+    return bool(parent) and str(os.getppid()) != parent.strip()
+
+
+__all__ = [
+    "BEAT_S",
+    "PARENT_ENV",
+    "WATCHDOG_CONFIRM_S",
+    "WATCHDOG_S",
+    "die_with_parent",
+    "parent_gone",
+    "start_timeout",
+]
