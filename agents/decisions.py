@@ -86,6 +86,7 @@ class DecisionMaker:
     lost: set[int] = field(default_factory=set)
     lead_max: int = 0  # bound of automatic leads (ticks)
     _queue: list[LocalEvent] = field(default_factory=list)
+    _requested: list[tuple] = field(default_factory=list)
     _done: set[tuple[int, int]] = field(default_factory=set)
     _reached: dict[int, set[int]] = field(default_factory=dict)
 
@@ -128,6 +129,11 @@ class DecisionMaker:
         """An event to decide on (witnessed here or received as a report)."""
         self._queue.append(ev)
 
+    def request(self, task: int, route=None, vehicles: tuple[int, ...] = (), lead: int = 0) -> None:
+        """A decision asked for from outside the rules (a ground station's mission for the
+        team, docs/mavlink.md): issued at the next :meth:`decide`, stamped ``lead`` ticks on."""
+        self._requested.append((task, route, tuple(vehicles), int(lead)))
+
     def lead(self, rule_lead: int, measured) -> int:
         """A rule's lead in ticks: fixed, or (``AUTO_LEAD``) ``measured(lead_max)``, the
         channel's estimate from its ack round trips, bounded by the mission's maximum."""
@@ -145,6 +151,9 @@ class DecisionMaker:
                 out.append(
                     Decision(self.me, seq(), rule.task, stamp, rule.ref, rule.point, rule.vehicles)
                 )
+        asked, self._requested = self._requested, []
+        for task, route, vehicles, lead in asked:
+            out.append(Decision(self.me, seq(), task, k + lead, 0, None, vehicles, route))
         queue, self._queue = self._queue, []
         for ev in queue:
             rule = self.rule_for(ev.event)

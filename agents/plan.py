@@ -18,6 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from refswarm.agents.route_task import ROUTE_TASK, apply_route
 from refswarm.comms.messages import Decision
 from refswarm.dynamics.team_reference import ReferenceParameters
 from refswarm.dynamics.trajectories import Blend, Trajectory, log_ramp, smoothstep5
@@ -178,8 +179,11 @@ def apply_decision(state: MissionState, dec: Decision, plan: TeamPlan) -> Missio
     """``M`` after decision ``dec`` (stamp ``t = tick * dt``); ``state`` is not modified.
 
     Unknown tasks and guarded repeats leave the state unchanged (every replica resolves them
-    the same way, docs/ch10-cooperative.md §4.3 rule 7).
+    the same way, docs/ch10-cooperative.md §4.3 rule 7).  A decision carrying a waypoint route
+    is the route task (:mod:`refswarm.agents.route_task`).
     """
+    if dec.route is not None:
+        return apply_route(state, dec, plan) if dec.task == ROUTE_TASK else state
     task = plan.tasks.get(dec.task)
     if task is None:
         return state

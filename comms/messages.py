@@ -21,8 +21,11 @@ Layouts (bytes):
 * State ``S`` (the 10 Hz position broadcast of the bandwidth baseline, never sent):
   kind 1 | run 4 | issuer 1 | tick 4 | position, velocity (dim float32 each) | tag 8
 
-Payload: ``flags 1`` (bit 0-1: point dimension 0/2/3) ``| point (dim float32) | count 1 |
-vehicle ids (1 each)``.  The tick is a uint32 (at 100 Hz that is 497 days; the spec's int64 is
+Payload: ``flags 1`` (bit 0-1: point dimension 0/2/3; bit 7: a route follows) ``| point (dim
+float32) | count 1 | vehicle ids (1 each)`` and, with bit 7, a waypoint :class:`Route`:
+``count 1 | dim 1 | count x (waypoint dim float32 | hold 2 (0.1 s) | speed 2 (cm/s))``, 16 bytes
+a waypoint in 3-D (12 in 2-D), at most :data:`MAX_ROUTE` waypoints (a 10-waypoint route is a
+186-byte decision: about five of the baseline's 10 Hz position broadcasts).  The tick is a uint32 (at 100 Hz that is 497 days; the spec's int64 is
 not needed).  Points are rounded to float32 *when the message is built*, so the issuer applies
 exactly the bits every receiver decodes.
 
@@ -65,6 +68,12 @@ _STATE_HEAD = struct.Struct("<BIBI")
 _ACKSET_HEAD = struct.Struct("<BBHB")  # kind, sender, tick16, count
 _ACK_ENTRY = struct.Struct("<BBH")  # issuer, message kind, seq
 _REPAIR_HEAD = struct.Struct("<BHB")  # kind, tick16, count
+_ROUTE_HEAD = struct.Struct("<BB")  # waypoint count, dimension
+_ROUTE_EXTRA = struct.Struct("<HH")  # hold [0.1 s], speed [cm/s]
+FLAG_ROUTE = 0x80
+
+#: Most waypoints in one route decision (a ground station's mission for the team).
+MAX_ROUTE = 100
 
 
 class MessageError(ValueError):
@@ -92,6 +101,46 @@ def _f32(point) -> tuple[float, ...] | None:
 
 
 @dataclass(frozen=True)
+class Route:
+    """A waypoint route carried by a decision (the team frame of the mission, m).
+
+    ``points[j]`` is waypoint ``j``, ``holds[j]`` the time held there [s], ``speeds[j]`` the
+    speed of the leg that ends there [m/s].  Values are quantised to what the wire carries
+    (float32 points, 0.1 s, 1 cm/s) when the route is built, so the issuer applies exactly the
+    bits every receiver decodes.  Raises :class:`MessageError` for a route that cannot be sent.
+    """
+
+    points: tuple[tuple[float, ...], ...]
+    holds: tuple[float, ...]
+    speeds: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        n = len(self.points)
+        if not 1 <= n <= MAX_ROUTE:
+            raise MessageError(f"a route holds 1 to {MAX_ROUTE} waypoints, got {n}")
+        if len(self.holds) != n or len(self.speeds) != n:
+            raise MessageError("a route needs one hold and one speed per waypoint")
+        pts = np.asarray(self.points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] not in (2, 3) or not np.all(np.isfinite(pts)):
+            raise MessageError("route waypoints must be finite, 2 or 3 coordinates each")
+        if np.any(np.abs(pts) > 3.0e38):
+            raise MessageError("route waypoint out of float32 range")
+        holds = [round(float(h) * 10.0) for h in self.holds]
+        speeds = [round(float(v) * 100.0) for v in self.speeds]
+        if not all(0 <= h <= 65535 for h in holds):
+            raise MessageError("route hold times must be in [0, 6553.5] s")
+        if not all(1 <= v <= 65535 for v in speeds):
+            raise MessageError("route speeds must be in [0.01, 655.35] m/s")
+        object.__setattr__(self, "points", tuple(_f32(p) for p in pts))
+        object.__setattr__(self, "holds", tuple(h / 10.0 for h in holds))
+        object.__setattr__(self, "speeds", tuple(v / 100.0 for v in speeds))
+
+    @property
+    def dim(self) -> int:
+        return len(self.points[0])
+
+
+@dataclass(frozen=True)
 class Decision:
     """A global decision (§10.2.1): issuer, sequence, task number, effective tick, payload."""
 
@@ -102,6 +151,7 @@ class Decision:
     ref: int = 0
     point: tuple[float, ...] | None = None
     vehicles: tuple[int, ...] = ()
+    route: Route | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "point", _f32(self.point))
@@ -183,22 +233,48 @@ class Checksum:
     digest: bytes = field(default=b"\0" * 8)
 
 
-def _payload(point, vehicles) -> bytes:
+def _payload(point, vehicles, route: Route | None = None) -> bytes:
     dim = 0 if point is None else len(point)
     if dim not in (0, 2, 3):
         raise MessageError(f"payload point must have 2 or 3 coordinates, got {dim}")
     if len(vehicles) > 255:
         raise MessageError("too many vehicle ids in payload")
-    out = bytes([dim])
+    out = bytes([dim | (FLAG_ROUTE if route is not None else 0)])
     if dim:
         out += struct.pack(f"<{dim}f", *point)
-    return out + bytes([len(vehicles)]) + bytes(vehicles)
+    out += bytes([len(vehicles)]) + bytes(vehicles)
+    if route is None:
+        return out
+    parts = [_ROUTE_HEAD.pack(len(route.points), route.dim)]
+    for p, h, v in zip(route.points, route.holds, route.speeds, strict=True):
+        parts.append(struct.pack(f"<{route.dim}f", *p))
+        parts.append(_ROUTE_EXTRA.pack(round(h * 10.0), round(v * 100.0)))
+    return out + b"".join(parts)
 
 
-def _parse_payload(buf: bytes) -> tuple[tuple[float, ...] | None, tuple[int, ...]]:
+def _parse_route(buf: bytes) -> Route:
+    if len(buf) < _ROUTE_HEAD.size:
+        raise MessageError("route truncated")
+    count, dim = _ROUTE_HEAD.unpack_from(buf)
+    if dim not in (2, 3) or not 1 <= count <= MAX_ROUTE:
+        raise MessageError(f"bad route header ({count} waypoints, dim {dim})")
+    size = 4 * dim + _ROUTE_EXTRA.size
+    if len(buf) != _ROUTE_HEAD.size + count * size:
+        raise MessageError("route length mismatch")
+    points, holds, speeds = [], [], []
+    for j in range(count):
+        at = _ROUTE_HEAD.size + j * size
+        points.append(struct.unpack_from(f"<{dim}f", buf, at))
+        h, v = _ROUTE_EXTRA.unpack_from(buf, at + 4 * dim)
+        holds.append(h / 10.0)
+        speeds.append(v / 100.0)
+    return Route(tuple(points), tuple(holds), tuple(speeds))  # validates (finite, speed > 0)
+
+
+def _parse_payload(buf: bytes):
     if len(buf) < 2:
         raise MessageError("payload too short")
-    dim = buf[0]
+    dim, has_route = buf[0] & ~FLAG_ROUTE, bool(buf[0] & FLAG_ROUTE)
     if dim not in (0, 2, 3):
         raise MessageError(f"bad payload point dimension {dim}")
     pos = 1 + 4 * dim
@@ -206,10 +282,15 @@ def _parse_payload(buf: bytes) -> tuple[tuple[float, ...] | None, tuple[int, ...
         raise MessageError("payload truncated")
     point = struct.unpack(f"<{dim}f", buf[1:pos]) if dim else None
     count = buf[pos]
-    ids = buf[pos + 1 :]
+    ids = buf[pos + 1 : pos + 1 + count]
     if len(ids) != count:
         raise MessageError("payload vehicle list length mismatch")
-    return point, tuple(ids)
+    rest = buf[pos + 1 + count :]
+    if not has_route:
+        if rest:
+            raise MessageError("payload vehicle list length mismatch")
+        return point, tuple(ids), None
+    return point, tuple(ids), _parse_route(rest)
 
 
 class Codec:
@@ -227,7 +308,7 @@ class Codec:
         if isinstance(msg, Decision):
             body = _HEAD.pack(
                 KIND_DECISION, self.run, msg.issuer, msg.seq, msg.task, msg.tick, msg.ref
-            ) + _payload(msg.point, msg.vehicles)
+            ) + _payload(msg.point, msg.vehicles, msg.route)
         elif isinstance(msg, Report):
             body = _HEAD.pack(
                 KIND_REPORT, self.run, msg.issuer, msg.seq, msg.event, msg.tick, msg.ref
@@ -317,9 +398,11 @@ class Codec:
             return AckSet(sender, tick, entries)
         if kind == KIND_CHECKSUM:
             return Checksum(issuer, tick, digest)
-        point, ids = _parse_payload(rest)
+        point, ids, route = _parse_payload(rest)
         if kind == KIND_DECISION:
-            return Decision(issuer, seq, what, tick, ref, point, ids)
+            return Decision(issuer, seq, what, tick, ref, point, ids, route)
+        if route is not None:
+            raise MessageError("a report carries no route")
         return Report(issuer, seq, what, tick, ref, point, ids)
 
 
@@ -359,8 +442,10 @@ __all__ = [
     "KIND_CHECKSUM",
     "KIND_DECISION",
     "KIND_REPORT",
+    "MAX_ROUTE",
     "MessageError",
     "Report",
+    "Route",
     "TAG_BYTES",
     "quantised_digest",
     "run_key",

@@ -171,6 +171,85 @@ class Waypoints(Trajectory):
         return pts[i] + s * d, (ds / T) * d, (dds / (T * T)) * d
 
 
+#: peak of ``sigma''`` on [0, 1] (at ``u = (3 - sqrt 3) / 6``): a leg of length ``L`` and duration
+#: ``T`` peaks at ``10 / sqrt(3) L / T^2``
+SIGMA_ACC_PEAK = 10.0 / math.sqrt(3.0)
+
+
+@dataclass(frozen=True, eq=False)
+class WaypointRoute(Trajectory):
+    """Stop-and-go through ``points`` (k, dim) with a hold at each point, C^2 (docs/mavlink.md, team missions).
+
+    Leg ``j`` (from point ``j - 1`` to point ``j``) follows the quintic sigma at a peak speed
+    of ``speeds[j]`` and, with ``accel``, a peak acceleration of at most ``accel``: its duration
+    is ``max(15/8 L / v, sqrt(10/sqrt(3) L / a))``; then point ``j`` is held for ``holds[j]``
+    seconds.  The route starts at ``t0`` (point 0, after ``holds[0]``) and holds the last point.
+    """
+
+    points: np.ndarray
+    holds: tuple[float, ...]
+    speeds: tuple[float, ...]
+    accel: float | None = None
+    t0: float = 0.0
+
+    def __post_init__(self) -> None:
+        pts = np.asarray(self.points, dtype=float)
+        k = pts.shape[0]
+        if len(self.holds) != k or len(self.speeds) != k:
+            raise ValueError("a route needs one hold and one speed per point")
+        # segments: (start time, from point, to point, duration); a hold has from == to
+        starts, frm, to, dur, times = [], [], [], [], []
+        t = float(self.t0)
+        for j in range(k):
+            if j > 0:
+                L = float(np.linalg.norm(pts[j] - pts[j - 1]))
+                if L > 0.0:
+                    T = L / float(self.speeds[j]) * 1.875
+                    if self.accel is not None and self.accel > 0.0:
+                        T = max(T, math.sqrt(SIGMA_ACC_PEAK * L / float(self.accel)))
+                    starts.append(t)
+                    frm.append(j - 1)
+                    to.append(j)
+                    dur.append(T)
+                    t += T
+            arrive = t
+            if self.holds[j] > 0.0:
+                starts.append(t)
+                frm.append(j)
+                to.append(j)
+                dur.append(float(self.holds[j]))
+                t += float(self.holds[j])
+            times.append((arrive, t))
+        object.__setattr__(self, "dim", int(pts.shape[1]))
+        object.__setattr__(self, "_pts", pts)
+        object.__setattr__(self, "_times", times)
+        object.__setattr__(self, "_starts", np.array(starts + [t]))
+        object.__setattr__(self, "_seg", list(zip(frm, to, dur, strict=True)))
+        object.__setattr__(self, "_z", np.zeros(pts.shape[1]))
+
+    def arrival(self, j: int) -> tuple[float, float]:
+        """When the route reaches point ``j`` and when its hold there ends [s]."""
+        return self._times[j]
+
+    @property
+    def end(self) -> float:
+        return float(self._starts[-1])
+
+    def __call__(self, t: float) -> Triple:
+        pts, starts = self._pts, self._starts
+        if not self._seg or t <= starts[0]:
+            return pts[0], self._z, self._z
+        if t >= starts[-1]:
+            return pts[-1], self._z, self._z
+        i = int(np.searchsorted(starts, t, side="right")) - 1
+        a, b, T = self._seg[i]
+        if a == b:
+            return pts[b], self._z, self._z
+        s, ds, dds = smoothstep5((t - starts[i]) / T)
+        d = pts[b] - pts[a]
+        return pts[a] + s * d, (ds / T) * d, (dds / (T * T)) * d
+
+
 @dataclass(frozen=True, eq=False)
 class LawnMower(Trajectory):
     """Boustrophedon survey: legs of ``leg_length`` along x joined by semicircles (C^1).
@@ -311,6 +390,7 @@ __all__ = [
     "Offset",
     "Sinusoid",
     "Trajectory",
+    "WaypointRoute",
     "Waypoints",
     "log_ramp",
     "smoothstep5",

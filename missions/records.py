@@ -15,17 +15,26 @@ from types import SimpleNamespace
 
 import numpy as np
 from refswarm.agents.vehicle import ApplyRecord
-from refswarm.comms.messages import Decision
+from refswarm.comms.messages import Decision, Route
 from refswarm.comms.reliable import ChannelCounters
 
 
 def decision_to_list(d: Decision) -> list:
-    return [d.issuer, d.seq, d.task, d.tick, d.ref, d.point, list(d.vehicles)]
+    out = [d.issuer, d.seq, d.task, d.tick, d.ref, d.point, list(d.vehicles)]
+    if d.route is not None:
+        r = d.route
+        out.append([[list(p) for p in r.points], list(r.holds), list(r.speeds)])
+    return out
 
 
 def decision_from_list(x: list) -> Decision:
-    issuer, seq, task, tick, ref, point, vehicles = x
-    return Decision(issuer, seq, task, tick, ref, None if point is None else tuple(point), vehicles)
+    issuer, seq, task, tick, ref, point, vehicles = x[:7]
+    route = None
+    if len(x) > 7 and x[7] is not None:
+        pts, holds, speeds = x[7]
+        route = Route(tuple(tuple(p) for p in pts), tuple(holds), tuple(speeds))
+    point = None if point is None else tuple(point)
+    return Decision(issuer, seq, task, tick, ref, point, vehicles, route)
 
 
 def summary(v, endpoint=None) -> tuple[dict, dict[str, np.ndarray]]:

@@ -260,6 +260,7 @@ def compute_metrics(result: RunResult) -> tuple[dict, dict]:
             "sent_s": None,
             "point": list(dec.point) if dec.point is not None else None,
             "vehicles": list(dec.vehicles),
+            "route": None if dec.route is None else [list(p) for p in dec.route.points],
             "lead_s": None,
             "on_time": 0,
             "replayed": 0,

@@ -1,5 +1,8 @@
 """Message encoding and authentication."""
 
+import struct
+
+import numpy as np
 import pytest
 from refswarm.comms.inproc import InProcTransport
 from refswarm.comms.link import LinkModel, LinkParameters, LossModel
@@ -12,6 +15,7 @@ from refswarm.comms.messages import (
     Decision,
     MessageError,
     Report,
+    Route,
     run_key,
     run_tag,
     state_message_size,
@@ -92,3 +96,87 @@ def test_forged_and_malformed_are_counted_apart_by_the_receiver():
     assert [m.seq for m in msgs if isinstance(m, Decision)] == [4]
     assert rx.counters.rejected_forged == len(forged)
     assert rx.counters.rejected_malformed == len(MALFORMED)
+
+
+# --------------------------------------------------------------------------- route decisions
+ROUTE = Route(((8.0, 8.0, 12.0), (20.1, 0.3, 12.0), (0.0, 0.0, 12.0)), (0.0, 2.5, 0.0),
+              (1.5, 3.0, 3.0))  # fmt: skip
+
+
+def test_route_decision_roundtrip_size_and_quantisation():
+    dec = Decision(1, 9, 0, 123456, route=ROUTE)
+    data = CODEC.encode(dec)
+    assert CODEC.decode(data) == dec
+    # header 14 + flags, count 2 + route head 2 + 16 per 3-D waypoint + tag 8
+    assert len(data) == 14 + 2 + 2 + 3 * 16 + TAG_BYTES
+    r2 = Route(((0.1, 1 / 3),), (1.04,), (1.234,))  # 2-D: 12 bytes a waypoint
+    assert len(CODEC.encode(Decision(1, 1, 0, 5, route=r2))) == 14 + 2 + 2 + 12 + TAG_BYTES
+    # what the issuer applies is what every receiver decodes: float32, 0.1 s, 1 cm/s
+    assert r2.points == ((float(np.float32(0.1)), float(np.float32(1 / 3))),)
+    assert r2.holds == (1.0,) and r2.speeds == (1.23,)
+    assert CODEC.decode(CODEC.encode(Decision(1, 1, 0, 5, route=r2))).route == r2
+    # a point and vehicle ids travel with a route too
+    both = Decision(2, 3, 0, 7, point=(1.0, 2.0, 3.0), vehicles=(1, 4), route=ROUTE)
+    assert CODEC.decode(CODEC.encode(both)) == both
+
+
+@pytest.mark.parametrize(
+    "points, holds, speeds",
+    [
+        ((), (), ()),
+        (((1.0, 2.0, 3.0),), (0.0,), (0.0,)),  # speed 0
+        (((1.0, float("nan"), 3.0),), (0.0,), (1.0,)),
+        (((1.0,),), (0.0,), (1.0,)),
+        (((1.0, 2.0),), (-1.0,), (1.0,)),
+        (((1.0, 2.0),) * 101, (0.0,) * 101, (1.0,) * 101),  # over MAX_ROUTE
+    ],
+)
+def test_routes_that_cannot_be_sent_are_refused(points, holds, speeds):
+    with pytest.raises(MessageError):
+        Route(points, holds, speeds)
+
+
+def _signed(body: bytes) -> bytes:
+    """An authentic message (the run's key) with an arbitrary body."""
+    return body + CODEC._tag(body)
+
+
+def _route_bodies() -> list[bytes]:
+    """Authentic decisions whose route part is malformed, one way each."""
+    good = CODEC.encode(Decision(1, 5, 0, 100, route=ROUTE))[:-TAG_BYTES]
+    head = 14 + 2  # message header, flags, vehicle count
+    route = good[head:]
+    wp = 16
+    nan = struct.pack("<3f", float("nan"), 0.0, 0.0) + route[2 + 12 : 2 + wp]
+    return [
+        good[:head] + route[:-1],  # truncated waypoint
+        good[:head] + route + b"\0",  # trailing byte
+        good[:head] + bytes([0, 3]),  # no waypoint
+        good[:head] + bytes([3, 4]) + route[2:],  # dimension 4
+        good[:head] + bytes([101, 3]) + route[2:] * 34,  # more than MAX_ROUTE
+        good[:head] + bytes([1, 3]) + nan,  # a NaN coordinate
+        good[:head] + bytes([1, 3]) + route[2 : 2 + 12] + struct.pack("<HH", 0, 0),  # speed 0
+        good[:head],  # the flag says a route follows, none does
+    ]
+
+
+def test_malformed_route_decisions_are_dropped_and_counted():
+    """Authentic (correct tag) decisions with a malformed route reach vehicle 2's channel
+    through a real in-process bus: each is dropped, counted as malformed (not forged), and
+    the genuine route decision sent after them is delivered intact."""
+    bad = [_signed(b) for b in _route_bodies()]
+    for data in bad:
+        with pytest.raises(MessageError) as err:
+            CODEC.decode(data)
+        assert not isinstance(err.value, AuthenticationError)
+    links = LinkModel(LinkParameters(0.0, 0.0, LossModel("bernoulli", p=0.0)), 1, 0.01)
+    bus = InProcTransport(links)
+    rx = ReliableChannel(bus.open_endpoint(2), CODEC, {1, 2}, 0.01)
+    for data in bad:
+        bus.inject(data, 0, src=1)
+    genuine = Decision(1, 6, 0, 100, route=ROUTE)
+    bus.inject(CODEC.encode(genuine), 0, src=1)
+    msgs = [m for k in range(3) for m in rx.poll(k)[0]]
+    assert [m for m in msgs if isinstance(m, Decision)] == [genuine]
+    assert rx.counters.rejected_malformed == len(bad)
+    assert rx.counters.rejected_forged == 0
