@@ -44,13 +44,19 @@ from pathlib import Path
 
 import numpy as np
 from refswarm.agents.quadrotor_flight import FlyableQuadrotor, Setpoint, flyable_configuration
+from refswarm.agents.route_task import ROUTE_TASK
 from refswarm.comms.mavlink.endpoint import EndpointConfig, Target, VehicleEndpoint, VehicleState
+from refswarm.comms.mavlink.team_mission import TeamProgress, compile_route
 from refswarm.dynamics.quadrotor import Quadrotor, QuadrotorParams, hover_state, perturbed
 
 #: parameters bound to the position loop's gains (refswarm.agents.control.position)
 GAIN_PARAMETERS = {"RS_POS_KP": "kp", "RS_POS_KV": "kv", "RS_POS_KPZ": "kpz", "RS_POS_KVZ": "kvz"}
 
 Reference = Callable[[float], Target]
+
+#: Lead of a route decision (a mission started on the Master for the team), s: receivers get
+#: it before it is due over the usual links, and the operator sees the team react at once.
+ROUTE_LEAD_S = 0.5
 
 
 def constant_reference(position, yaw: float = 0.0) -> Reference:
@@ -295,6 +301,11 @@ class TeamBridge:
     - with a ``streamer`` (:class:`refswarm.comms.setpoint_streamer.SetpointStreamer`, run on its own
       thread at its own rate): publishes the team setpoint as the streamer's reference.
 
+    On the Master (``team``: its :class:`refswarm.agents.vehicle.Vehicle`, with an endpoint
+    configured ``team_master``) a mission started there becomes a route decision for the whole
+    team (:meth:`_team_step`, docs/mavlink.md); on any other vehicle an uploaded mission, like
+    offboard setpoints, steers that vehicle alone.
+
     ``t`` is the vehicle's simulated time since start (``time_boot_ms`` of its telemetry);
     ``offboard_steps`` counts the controller steps flown on an external setpoint.
     """
@@ -305,12 +316,14 @@ class TeamBridge:
         endpoint: VehicleEndpoint | None = None,
         streamer=None,
         clock: Callable[[], float] = time.monotonic,
+        team=None,
     ) -> None:
         if not hasattr(mover, "retarget") or not hasattr(mover, "vehicle"):
             raise ValueError("the MAVLink bridge needs a quadrotor vehicle (kind: quadrotor)")
         self.mover = mover
         self.endpoint = endpoint
         self.clock = clock
+        self.team = team if endpoint is not None and endpoint.config.team_master else None
         self.t = 0.0
         self.offboard_steps = 0
         self.latest: Target = self._team_target(None)
@@ -348,6 +361,8 @@ class TeamBridge:
         ground_contact(veh)
         st = vehicle_state(veh)
         st = VehicleState(t, st.position, st.velocity, st.attitude, st.rates)
+        if self.team is not None:
+            self._team_step()
         target = self.endpoint.service(self.clock(), st, team)
         if not self.endpoint.armed:
             return None
@@ -356,6 +371,26 @@ class TeamBridge:
         self.offboard_steps += target.source == "offboard"
         return Setpoint(np.array(target.position), np.array(target.velocity),
                         np.array(target.acceleration), target.yaw)  # fmt: skip
+
+    def _team_step(self) -> None:
+        """The Master's side of a team mission: the team's reference centre for the progress
+        report, and a started mission turned into a route decision (docs/mavlink.md)."""
+        ep, v = self.endpoint, self.team
+        rep = v.replica
+        plan = rep.plan
+        centre = rep.X[rep.state.active, : plan.dim].mean(axis=0)
+        ep.team_centre = tuple(centre.tolist())
+        seq = ep.take_team_request()
+        if seq is None:
+            return
+        got = compile_route(ep.missions.items, seq, ep.home, plan.dim, ep.team_centre,
+                            ep.nav.cruise(), ep.params["NAV_ACC_RAD"])  # fmt: skip
+        if isinstance(got, str):
+            ep.team_refused(got)
+            return
+        v.decider.request(ROUTE_TASK, got.route, (), math.ceil(ROUTE_LEAD_S / plan.dt - 1e-9))
+        ep.team_progress = TeamProgress(got, ep.nav)
+        ep.stats["team_routes"] += 1
 
     def start(self) -> None:
         """Start the streamer's thread (if any)."""

@@ -215,9 +215,10 @@ def attach(vehicle, args):
             tlog=Path(args.tlog) if args.tlog else None,
             params=preset,
             params_path=Path(args.mavlink_params_path) if args.mavlink_params_path else None,
+            team_master=vehicle.decider.master == i,
         )
         endpoint = VehicleEndpoint(config)
-    bridge = TeamBridge(vehicle.mover, endpoint)
+    bridge = TeamBridge(vehicle.mover, endpoint, team=vehicle)
     if args.stream_url:
         try:
             link = SetpointLink(

@@ -141,6 +141,8 @@ class EndpointConfig:
     it MISSION mode needs an uploaded mission).  ``params`` presets parameter values (a
     ``.params`` file's, ``COM_OF_LOSS_T`` from ``offboard_loss_timeout``); ``params_path`` is
     where every change is saved; ``mission`` is a mission loaded from a plan file.
+    ``team_master`` makes this the Master of a team run: a mission uploaded here is flown by
+    the whole team (:attr:`VehicleEndpoint.team_requests`, docs/mavlink.md).
     """
 
     system_id: int = 1
@@ -163,6 +165,7 @@ class EndpointConfig:
     params: dict[str, float] = field(default_factory=dict)
     params_path: Path | None = None
     mission: list[MissionItem] = field(default_factory=list)
+    team_master: bool = False
 
     def __post_init__(self) -> None:
         if not 1 <= int(self.system_id) <= 250:
@@ -204,6 +207,10 @@ class VehicleEndpoint:
         self.missions = MissionProtocol(self.mav, self.sid, self.cid)
         self.nav = Navigator(self.params, self.home, config.team_reference, config.mode,
                              bool(config.armed))  # fmt: skip
+        self.nav.team_mission = bool(config.team_master)
+        self.team_requests: list[int] = []  # "fly the mission from item seq" (team Master)
+        self.team_progress = None  # TeamProgress of the route the team flies
+        self.team_centre = None  # the team's reference centre (team frame), set by the vehicle
         self.offboard = OffboardTracker(self._offboard_limits, self.g, config.hover_thrust,
                                         config.envelope.max_acceleration)  # fmt: skip
         self.nav.offboard_target = self._offboard_target
@@ -239,7 +246,7 @@ class VehicleEndpoint:
         self.stats = {
             "datagrams": 0, "messages": 0, "bad": 0, "ignored": 0, "rejected": 0,
             "setpoints": 0, "commands": 0, "unsigned_refused": 0, "params_set": 0,
-            "mission_refused": 0,
+            "mission_refused": 0, "team_routes": 0,
         }  # fmt: skip
         self._setpoint_time = -math.inf
         self._last_now: float | None = None
@@ -295,12 +302,27 @@ class VehicleEndpoint:
                              M.MAV_SEVERITY_WARNING, essential=True)  # fmt: skip
             {"hold": self.nav.hold_here, "rtl": self.nav.rtl, "land": self.nav.land}[action]()
         target = self.nav.update(dt, now, state, reference)
+        if self.team_progress is not None and self.team_centre is not None:
+            self.team_progress.update(self.team_centre, now)
         self.target = target
         self._events()
         for msg, addr in self.param_service.pending():
             self._send_to(msg, [addr])
         self._send_telemetry(now)
         return target
+
+    def take_team_request(self) -> int | None:
+        """The item the team's mission is to start from (the latest request), or None."""
+        if not self.team_requests:
+            return None
+        seq = self.team_requests[-1]
+        self.team_requests.clear()
+        return seq
+
+    def team_refused(self, why: str) -> None:
+        """A team mission that could not be flown: said once, the mission left as uploaded."""
+        self.stats["mission_refused"] += 1
+        self._statustext(why, M.MAV_SEVERITY_WARNING, essential=True)
 
     def poll(self, now: float) -> None:
         """Handle pending datagrams at time ``now`` (same clock as :meth:`service`), with the
@@ -487,6 +509,8 @@ class VehicleEndpoint:
                 self.streams.send_now("MISSION_CURRENT", self._now)
             elif ev[0] == "armed":
                 self.streams.send_now("HEARTBEAT", self._now)
+            elif ev[0] == "team_start":
+                self.team_requests.append(ev[1])
 
     def _send_to(self, msg, addrs) -> None:
         buf = pack(self.mav, self._sink, msg)

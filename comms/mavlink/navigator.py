@@ -17,7 +17,11 @@ the ground, the target then rests on the ground and the vehicle disarms ``COM_DI
 seconds later.
 
 ``events`` collects what the endpoint must announce: ``("text", text, severity)``,
-``("reached", seq)``, ``("current", seq)``, ``("mode", name)``.
+``("reached", seq)``, ``("current", seq)``, ``("mode", name)``, and on the Master of a team
+(``team_mission``) ``("team_start", seq)``: the uploaded mission is to be flown by the whole
+team from item ``seq`` (docs/mavlink.md): MISSION mode then flies the team reference, which
+follows the mission once the route decision is applied, and the team's progress moves the
+mission on (:class:`refswarm.comms.mavlink.team_mission.TeamProgress`).
 """
 
 from __future__ import annotations
@@ -133,6 +137,7 @@ class Navigator:
         self.params = params
         self.home = tuple(home)
         self.team_reference = team_reference
+        self.team_mission = False  # the Master of a team: missions are flown by the team
         self.mode = mode
         self.armed = armed
         self.events: list[tuple] = []
@@ -303,6 +308,8 @@ class Navigator:
             self._item_phase = ""
         self._carrot = None
         self.set_mode("mission")
+        if self.team_mission and self.mission and not self.mission_done:
+            self.events.append(("team_start", self.mission_current))
         return ""
 
     def set_mission(self, items: list[MissionItem], current: int = 0) -> None:
@@ -318,6 +325,8 @@ class Navigator:
             self.hold_here()
         elif new and self.mode == "mission":
             self._text("Mission changed: restarting")
+        if self.team_mission and items and self.mode == "mission":
+            self.events.append(("team_start", self.mission_current))
 
     # ------------------------------------------------------------------ step
     def update(self, dt: float, now: float, st: VehicleState, reference: Target) -> Target:
@@ -360,7 +369,7 @@ class Navigator:
             in_mission = self._phase == "item_land"
             self.disarm("Disarmed by landing")
             if in_mission:
-                self._finish_item()
+                self.finish_item()
 
     def _descent(self, dt: float, goal: Vec3) -> Target:
         st = self.state
@@ -391,7 +400,7 @@ class Navigator:
             self.hold_here()
             mode = self.mode
         if mode == "mission":
-            if self.mission:
+            if self.mission and not self.team_mission:
                 return self._mission_step(dt, st)
             if self.team_reference:
                 return reference
@@ -463,7 +472,8 @@ class Navigator:
             return to_local(self.home, it.lat, it.lon, it.altitude_amsl(self.home[2]))
         return (st.position[0], st.position[1], self.home[2] - it.altitude_amsl(self.home[2]))
 
-    def _finish_item(self) -> None:
+    def finish_item(self) -> None:
+        """The current item is done: announce it, move on (or finish the mission)."""
         seq = self.mission_current
         self.events.append(("reached", seq))
         self._item_phase = ""
@@ -492,7 +502,7 @@ class Navigator:
                 self.speed_override = it.param2
             elif it.param2 == -2:
                 self.speed_override = None
-            self._finish_item()
+            self.finish_item()
             if self.mission_done:
                 return self._mission_step(dt, st)
         cmd = it.command
@@ -556,5 +566,5 @@ class Navigator:
             if cmd == M.MAV_CMD_NAV_LOITER_UNLIM:
                 wait = math.inf
             if self.now - self._item_t0 >= wait:
-                self._finish_item()
+                self.finish_item()
         return Target(p, v, self._acc(), yaw=self._yaw, source="mission")
