@@ -117,11 +117,18 @@ class TeamProgress:
     def done(self) -> bool:
         return self.j >= len(self.team.seqs)
 
+    def _finish_to(self, seq: int) -> None:
+        """Announce every item before ``seq`` as done (do-items complete at once, as in PX4)."""
+        nav = self.nav
+        while not nav.mission_done and nav.mission_current < seq:
+            nav.finish_item()
+
     def update(self, centre, now: float) -> None:
         """Check the current waypoint against the team's reference centre at time ``now``."""
         team, nav = self.team, self.nav
         if self.done:
             return
+        self._finish_to(team.seqs[self.j])
         last = self.j == len(team.seqs) - 1
         if last and team.forever:
             return
@@ -134,11 +141,11 @@ class TeamProgress:
             self.since = now
         if now - self.since < team.route.holds[self.j]:
             return
-        seq = team.seqs[self.j]
-        while not nav.mission_done and nav.mission_current <= seq:
-            nav.finish_item()
+        self._finish_to(team.seqs[self.j] + 1)
         self.j += 1
         self.since = None
+        if not self.done:
+            self._finish_to(team.seqs[self.j])
 
 
 __all__ = ["TeamProgress", "TeamRoute", "compile_route"]
