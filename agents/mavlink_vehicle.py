@@ -376,6 +376,8 @@ class TeamBridge:
         """The Master's side of a team mission: the team's reference centre for the progress
         report, and a started mission turned into a route decision (docs/mavlink.md)."""
         ep, v = self.endpoint, self.team
+        if ep.team_progress is None and not ep.team_requests:
+            return
         rep = v.replica
         plan = rep.plan
         centre = rep.X[rep.state.active, : plan.dim].mean(axis=0)

@@ -5,7 +5,7 @@ waypoints of a mission uploaded to the Master's MAVLink endpoint, in the team fr
 stamp ``t`` every replica gives each selected vehicle (the decision's ids, or every active
 vehicle) the desired trajectory
 
-    ``eta_d,i(t') = R(t') + o_i``,  ``o_i = eta_d,i(t) - c``,  ``c = mean over active j of eta_d,j(t)``
+    ``eta_d,i(t') = R(t') + o_i``,  ``o_i = eta_d,i(t) - c``,  ``c = mean over selected j of eta_d,j(t)``
 
 where ``R`` is the stop-and-go route from ``c`` through the waypoints
 (:class:`refswarm.dynamics.trajectories.WaypointRoute`): the formation of the desired
@@ -28,11 +28,16 @@ ROUTE_TASK = 0
 ROUTE_BLEND_S = 2.0
 
 
-def formation(state, t: float) -> tuple[np.ndarray, np.ndarray]:
-    """The centre ``c`` of the active vehicles' desired positions at ``t`` and every vehicle's
-    offset ``o_i`` from it, (n, dim)."""
+def formation(state, t: float, sel=None) -> tuple[np.ndarray, np.ndarray]:
+    """The centre ``c`` of the desired positions at ``t`` of the active vehicles (of those in
+    ``sel``, indices, if given) and every vehicle's offset ``o_i`` from it, (n, dim)."""
     P, _, _ = state.desired(t)
-    centre = P[state.active].mean(axis=0)
+    mask = state.active.copy()
+    if sel is not None:
+        chosen = np.zeros_like(mask)
+        chosen[list(sel)] = True
+        mask &= chosen
+    centre = P[mask].mean(axis=0)
     return centre, P - centre
 
 
@@ -53,16 +58,17 @@ def apply_route(state, dec, plan):
     if dec.route is None or dec.route.dim != plan.dim:
         return state
     t = dec.tick * plan.dt
-    centre, offsets = formation(state, t)
-    path = route_path(dec, plan, centre)
     if dec.vehicles:
         sel = [plan.index[v] for v in dec.vehicles if v in plan.index]
     else:
-        sel = range(plan.n)
+        sel = list(range(plan.n))
+    sel = [i for i in sel if state.active[i]]
+    if not sel:
+        return state
+    centre, offsets = formation(state, t, sel)
+    path = route_path(dec, plan, centre)
     new = state.copy()
     for i in sel:
-        if not state.active[i]:
-            continue
         old = new.traj[i]
         if isinstance(old, Blend) and old.settled(t):
             old = old.new

@@ -99,3 +99,19 @@ def test_a_route_of_the_wrong_dimension_or_task_is_ignored_by_every_replica():
         rep.insert(dec)
         rep.advance_to(1500)
         assert np.array_equal(rep.X, ref.X)
+
+
+def test_a_route_for_some_vehicles_moves_them_about_their_own_centre():
+    plan = _slot_plan()
+    rep = Replica(plan, 3000)
+    rep.advance_to(1000)
+    before = rep.current_state()
+    route = Route(((20.0, 0.0),), (0.0,), (2.0,))
+    rep.insert(Decision(1, 1, ROUTE_TASK, 1000, vehicles=(1, 2), route=route))
+    rep.advance_to(1001)
+    t = 60.0
+    P, _, _ = rep.state.desired(t)
+    Pb, _, _ = before.desired(t)
+    c12 = SLOTS[:2].mean(axis=0)
+    assert np.allclose(P[:2], np.array([20.0, 0.0]) + SLOTS[:2] - c12)
+    assert np.array_equal(P[2:], Pb[2:])  # vehicles 3 and 4 keep their line
