@@ -300,7 +300,8 @@ class Navigator:
         """Enter MISSION; the refusal text if there is nothing to fly."""
         if not self.mission and not self.team_reference:
             return "Mission rejected: no mission available"
-        if self.mission and (self.mission_done or self.mode != "mission"):
+        start = bool(self.mission) and (self.mission_done or self.mode != "mission")
+        if start:
             if self.mission_done:
                 self.mission_current = 0
                 self.events.append(("current", 0))
@@ -308,7 +309,7 @@ class Navigator:
             self._item_phase = ""
         self._carrot = None
         self.set_mode("mission")
-        if self.team_mission and self.mission and not self.mission_done:
+        if self.team_mission and start:  # (a start while the team flies it changes nothing)
             self.events.append(("team_start", self.mission_current))
         return ""
 

@@ -27,7 +27,7 @@ import math
 from dataclasses import dataclass
 
 from refswarm.comms.mavlink.geodesy import to_local
-from refswarm.comms.mavlink.missions import MissionItem
+from refswarm.comms.mavlink.missions import DO_COMMANDS, MissionItem
 from refswarm.comms.mavlink.protocol import mavlink
 from refswarm.comms.messages import MAX_ROUTE, MessageError, Route
 
@@ -43,6 +43,7 @@ class TeamRoute:
     seqs: tuple[int, ...]
     radii: tuple[float, ...]
     forever: bool  # the last waypoint is a NAV_LOITER_UNLIM (never reached)
+    route_end: bool = True  # the last waypoint is the mission's last positional item
 
 
 def _team_frame(ned, dim: int) -> tuple[float, ...]:
@@ -61,6 +62,7 @@ def compile_route(
     speed = cruise
     points, holds, speeds, seqs, radii = [], [], [], [], []
     forever = False
+    ended = False
     for seq in range(max(start, 0), len(items)):
         it = items[seq]
         c = it.command
@@ -91,6 +93,7 @@ def compile_route(
         prev = p
         if c in _ENDS:
             forever = c == M.MAV_CMD_NAV_LOITER_UNLIM
+            ended = any(i.command not in DO_COMMANDS for i in items[seq + 1 :])
             break
     if not points:
         return "Team mission rejected: no waypoint"
@@ -100,7 +103,7 @@ def compile_route(
         route = Route(tuple(points), tuple(holds), tuple(speeds))
     except MessageError as exc:
         return f"Team mission rejected: {exc}"
-    return TeamRoute(route, tuple(seqs), tuple(radii), forever)
+    return TeamRoute(route, tuple(seqs), tuple(radii), forever, not ended)
 
 
 class TeamProgress:
@@ -110,6 +113,7 @@ class TeamProgress:
     def __init__(self, team: TeamRoute, nav) -> None:
         self.team = team
         self.nav = nav
+        self.items = nav.mission  # a new upload or a clear ends this report
         self.j = 0  # the waypoint flown to
         self.since: float | None = None  # when the centre came within acceptance
 
@@ -126,6 +130,8 @@ class TeamProgress:
     def update(self, centre, now: float) -> None:
         """Check the current waypoint against the team's reference centre at time ``now``."""
         team, nav = self.team, self.nav
+        if nav.mission is not self.items:
+            self.j = len(team.seqs)
         if self.done:
             return
         self._finish_to(team.seqs[self.j])
@@ -146,6 +152,9 @@ class TeamProgress:
         self.since = None
         if not self.done:
             self._finish_to(team.seqs[self.j])
+        elif team.route_end:  # do-items after the last waypoint (MAVSDK's speed items)
+            while not nav.mission_done and nav.mission[nav.mission_current].command in DO_COMMANDS:
+                nav.finish_item()
 
 
 __all__ = ["TeamProgress", "TeamRoute", "compile_route"]

@@ -4,11 +4,13 @@ steered over real UDP with pymavlink, as QGroundControl would (issue 15, item 3)
 One real-time run, watched on the ground-station port, every condition waited for with a
 generous timeout (no elapsed time is asserted):
 
-1. the Master (system 1) is put in Hold and a one-waypoint mission is uploaded to it: nothing
-   is decided (an upload alone does not fly, as in PX4); MISSION_START makes it one route
-   decision for the whole team;
+1. the operator (MAVSDK 4.x, required when CI is set; raw pymavlink where MAVSDK is not
+   installed) puts the Master (system 1) in Hold and uploads a one-waypoint mission to it:
+   nothing is decided (an upload alone does not fly, as in PX4); starting the mission makes it
+   one route decision for the whole team;
 2. the Master reports the team's progress (MISSION_CURRENT, MISSION_ITEM_REACHED for the
-   waypoint); every vehicle reaches the waypoint plus its formation offset (the mission's
+   waypoint; MAVSDK's mission progress reaches the total and the mission is finished); every
+   vehicle reaches the waypoint plus its formation offset (the mission's
    vehicles share one desired trajectory, so the offsets are 0 and the cloud of references
    is centred on the waypoint), the minimum separation held;
 3. a mission uploaded to vehicle 2 moves vehicle 2 alone: it flies to its own waypoint, its
@@ -19,6 +21,7 @@ generous timeout (no elapsed time is asserted):
 
 from __future__ import annotations
 
+import asyncio
 import json
 import math
 import os
@@ -33,7 +36,7 @@ from pathlib import Path
 import pytest
 from refswarm.comms.mavlink.geodesy import to_global
 from refswarm.comms.mavlink.protocol import DatagramParser, mavlink, new_mav, pack
-from udp_helpers import ROOT, free_udp_block, free_udp_port
+from udp_helpers import ROOT, first_item, free_udp_block, free_udp_port, mavsdk_module
 
 M = mavlink
 HOME = (47.397742, 8.545594, 488.0)  # the mission's home
@@ -144,6 +147,44 @@ class Gcs:
             return dict(self.pos)
 
 
+async def _mavsdk_master(port: int) -> dict:
+    """MAVSDK on the Master's developer-API port: Hold, upload, start, progress to the end."""
+    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+    from mavsdk.asyncio.plugins.action import ActionAsync
+    from mavsdk.asyncio.plugins.mission import MissionAsync, MissionItem, MissionPlan
+    from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
+
+    async def until(factory, pred, timeout):
+        async def take():
+            async for item in factory():
+                if pred(item):
+                    return item
+
+        return await asyncio.wait_for(take(), timeout)
+
+    out = {}
+    cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    async with Mavsdk(cfg) as m:
+        await m.add_any_connection(f"udpin://127.0.0.1:{port}")
+        system = await m.first_autopilot(timeout_s=20)
+        assert system is not None, "MAVSDK found no autopilot"
+        tel, action, mission = TelemetryAsync(system), ActionAsync(system), MissionAsync(system)
+        await action.hold()
+        await until(tel.subscribe_flight_mode, lambda f: f == FlightMode.HOLD, 10)
+        lat, lon, alt = to_global(HOME, WAYPOINT)
+        item = MissionItem(latitude_deg=lat, longitude_deg=lon, relative_altitude_m=alt - HOME[2],
+                           speed_m_s=1.5, is_fly_through=False, acceptance_radius_m=0.5)  # fmt: skip
+        await mission.upload_mission(MissionPlan([item]))
+        await mission.start_mission()
+        out["mode"] = await until(tel.subscribe_flight_mode, lambda f: f == FlightMode.MISSION, 10)
+        progress = await until(mission.subscribe_mission_progress,
+                               lambda p: p.total > 0 and p.current == p.total, 90)  # fmt: skip
+        out["progress"] = (progress.current, progress.total)
+        out["finished"] = await mission.is_mission_finished()
+        out["position"] = await first_item(tel.subscribe_position_velocity_ned(), 5)
+    return out
+
+
 def _close(p, q) -> float:
     return math.dist(p, q)
 
@@ -155,19 +196,24 @@ def _centre(pos: dict) -> tuple[float, ...]:
 def test_a_mission_started_on_the_master_moves_the_formation_one_on_a_teammate_moves_it_alone(
     tmp_path,
 ):
-    gcs_port, bind = free_udp_port(), free_udp_block(4)
+    try:
+        mavsdk_module()  # required under CI
+        use_mavsdk = True
+    except pytest.skip.Exception:
+        use_mavsdk = False  # outside CI without MAVSDK: the same session with raw pymavlink
+    gcs_port, bind, api = free_udp_port(), free_udp_block(4), free_udp_block(4)
     out = tmp_path / "run"
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", PYTHONUNBUFFERED="1")
     gcs = Gcs(gcs_port, bind)
     proc = subprocess.Popen(
         [sys.executable, "-m", "refswarm", "run", "quadrotor-formation", "--quiet", "--out",
-         str(out), "--mavlink", "--duration", "150", "--mavlink-api-base", "0",
+         str(out), "--mavlink", "--duration", "150", "--mavlink-api-base", str(api),
          "--mavlink-gcs-port", str(gcs_port), "--mavlink-bind-base", str(bind)],
         cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         start_new_session=True,
     )  # fmt: skip
     try:
-        _fly(gcs)
+        _fly(gcs, api if use_mavsdk else None)
     finally:
         gcs.close()
         if proc.poll() is None:
@@ -192,19 +238,23 @@ def test_a_mission_started_on_the_master_moves_the_formation_one_on_a_teammate_m
     _check_run(out)
 
 
-def _fly(gcs: Gcs) -> None:
+def _fly(gcs: Gcs, mavsdk_port: int | None) -> None:
     # airborne: every vehicle above 5 m (they take off with the team reference)
     gcs.wait(lambda: len(p := gcs.positions()) == 4 and all(v[2] < -5.0 for v in p.values()),
              90, "four vehicles in the air")  # fmt: skip
-    # 1. Hold, upload: no decision; MISSION_START: the route decision
-    assert gcs.command(1, M.MAV_CMD_DO_SET_MODE, 1, 4, 3) == M.MAV_RESULT_ACCEPTED  # AUTO.LOITER
-    assert gcs.upload(1, [WAYPOINT]) == M.MAV_MISSION_ACCEPTED
+    # 1. Hold, upload: no decision; start: the route decision
     mark = gcs.mark()
-    assert gcs.command(1, M.MAV_CMD_MISSION_START, 0, 0) == M.MAV_RESULT_ACCEPTED
-    # 2. the Master reports the team's progress: item 0 current, then reached
+    if mavsdk_port is not None:
+        res = asyncio.run(asyncio.wait_for(_mavsdk_master(mavsdk_port), 150))
+        assert res["progress"][0] == res["progress"][1] > 0 and res["finished"], res
+    else:
+        assert gcs.command(1, M.MAV_CMD_DO_SET_MODE, 1, 4, 3) == M.MAV_RESULT_ACCEPTED  # Hold
+        assert gcs.upload(1, [WAYPOINT]) == M.MAV_MISSION_ACCEPTED
+        assert gcs.command(1, M.MAV_CMD_MISSION_START, 0, 0) == M.MAV_RESULT_ACCEPTED
+    # 2. the Master reports the team's progress: the waypoint current, then reached
     gcs.wait(lambda: gcs.since(mark, 1, "MISSION_ITEM_REACHED"), 60, "the team at the waypoint")
     current = gcs.since(mark, 1, "MISSION_CURRENT")
-    assert current and current[0].seq == 0 and current[0].total == 1
+    assert current and current[-1].seq == current[-1].total - 1  # the last item
 
     def at_waypoint():
         pos = gcs.positions()

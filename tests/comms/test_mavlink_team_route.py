@@ -74,8 +74,11 @@ def test_the_master_asks_for_the_team_on_a_start_not_on_an_upload_in_hold():
     # in Mission mode the Master flies the team reference, not the mission itself
     ref = Target((3.0, 4.0, -10.0), source="team")
     assert nav.update(0.02, 0.02, nav.state, ref) is ref
-    # an upload while in Mission mode is flown at once (PX4: "Mission changed")
+    # a second start while the team flies it changes nothing (MAVSDK: upload, then start)
     nav.events.clear()
+    assert nav.start_mission() == ""
+    assert not [e for e in nav.events if e[0] == "team_start"]
+    # an upload while in Mission mode is flown at once (PX4: "Mission changed")
     nav.set_mission(list(ITEMS))
     assert ("team_start", 0) in nav.events
     # without team_mission (any other vehicle) a mission is flown by the vehicle itself
@@ -108,3 +111,23 @@ def test_progress_follows_the_team_centre_with_acceptance_and_hold():
     prog.update((0.0, 0.0, 8.0), 12.0)  # the return: over home, the team holds there
     assert [e for e in nav.events if e[0] == "reached"][-2:] == [("reached", 3), ("reached", 4)]
     assert prog.done and nav.mission_current == 5 and not nav.mission_done
+
+
+def test_a_new_upload_or_a_clear_ends_the_progress_report():
+    nav = _master()
+    nav.set_mission(ITEMS)
+    prog = TeamProgress(compile_route(ITEMS, 0, HOME, 3, (0.0, 0.0, 5.0), 5.0, 10.0), nav)
+    nav.set_mission([])  # MISSION_CLEAR_ALL
+    nav.events.clear()
+    prog.update((0.0, 0.0, 5.0), 1.0)  # at the first waypoint, but the mission is gone
+    assert prog.done and not nav.events
+
+
+def test_do_items_after_the_last_waypoint_complete_the_mission():
+    """MAVSDK sends a speed change after a waypoint: the team's mission still finishes."""
+    items = [_at((4.0, 0.0, -8.0), p2=1.0), MissionItem(M.MAV_CMD_DO_CHANGE_SPEED, REL, 1.0, 3.0)]
+    nav = _master()
+    nav.set_mission(items)
+    prog = TeamProgress(compile_route(items, 0, HOME, 3, (0.0, 0.0, 8.0), 5.0, 10.0), nav)
+    prog.update((4.0, 0.0, 8.0), 1.0)
+    assert prog.done and nav.mission_done and ("reached", 1) in nav.events
