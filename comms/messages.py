@@ -25,8 +25,9 @@ Payload: ``flags 1`` (bit 0-1: point dimension 0/2/3; bit 7: a route follows) ``
 float32) | count 1 | vehicle ids (1 each)`` and, with bit 7, a waypoint :class:`Route`:
 ``count 1 | dim 1 | count x (waypoint dim float32 | hold 2 (0.1 s) | speed 2 (cm/s))``, 16 bytes
 a waypoint in 3-D (12 in 2-D), at most :data:`MAX_ROUTE` waypoints (a 10-waypoint route is a
-186-byte decision: about five of the baseline's 10 Hz position broadcasts).  The tick is a uint32 (at 100 Hz that is 497 days; the spec's int64 is
-not needed).  Points are rounded to float32 *when the message is built*, so the issuer applies
+186-byte decision, as much as 4.4 of the baseline's 42-byte 3-D position broadcasts).
+
+The tick is a uint32 (at 100 Hz that is 497 days; the spec's int64 is not needed).  Points are rounded to float32 *when the message is built*, so the issuer applies
 exactly the bits every receiver decodes.
 
 Anything malformed raises :class:`MessageError`; a bad tag raises :class:`AuthenticationError`.
