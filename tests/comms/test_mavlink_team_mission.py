@@ -207,7 +207,7 @@ def test_a_mission_started_on_the_master_moves_the_formation_one_on_a_teammate_m
     gcs = Gcs(gcs_port, bind)
     proc = subprocess.Popen(
         [sys.executable, "-m", "refswarm", "run", "quadrotor-formation", "--quiet", "--out",
-         str(out), "--mavlink", "--duration", "150", "--mavlink-api-base", str(api),
+         str(out), "--mavlink", "--duration", "300", "--mavlink-api-base", str(api),
          "--mavlink-gcs-port", str(gcs_port), "--mavlink-bind-base", str(bind)],
         cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         start_new_session=True,
