@@ -19,8 +19,15 @@ the stamp and of the decision, so every replica computes the same bits (docs/ch1
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
 import numpy as np
+from refswarm.comms.messages import Decision
 from refswarm.dynamics.trajectories import Blend, Offset, WaypointRoute
+
+if TYPE_CHECKING:  # plan.py imports this module
+    from refswarm.agents.plan import MissionState, TeamPlan
 
 #: Task number of a route decision (mission files number their tasks from 1).
 ROUTE_TASK = 0
@@ -28,7 +35,9 @@ ROUTE_TASK = 0
 ROUTE_BLEND_S = 2.0
 
 
-def formation(state, t: float, sel=None) -> tuple[np.ndarray, np.ndarray]:
+def formation(
+    state: MissionState, t: float, sel: Sequence[int] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """The centre ``c`` of the desired positions at ``t`` of the active vehicles (of those in
     ``sel``, indices, if given) and every vehicle's offset ``o_i`` from it, (n, dim)."""
     P, _, _ = state.desired(t)
@@ -41,7 +50,7 @@ def formation(state, t: float, sel=None) -> tuple[np.ndarray, np.ndarray]:
     return centre, P - centre
 
 
-def route_path(dec, plan, centre: np.ndarray) -> WaypointRoute:
+def route_path(dec: Decision, plan: TeamPlan, centre: np.ndarray) -> WaypointRoute:
     """The team's route of decision ``dec`` starting from ``centre`` at its stamp."""
     r = dec.route
     cap = plan.params.speed_max
@@ -52,7 +61,7 @@ def route_path(dec, plan, centre: np.ndarray) -> WaypointRoute:
     )
 
 
-def apply_route(state, dec, plan):
+def apply_route(state: MissionState, dec: Decision, plan: TeamPlan) -> MissionState:
     """The mission state after route decision ``dec``; ``state`` is not modified.  A route of
     the wrong dimension leaves the state unchanged (every replica ignores it alike)."""
     if dec.route is None or dec.route.dim != plan.dim:

@@ -51,7 +51,13 @@ def _team_frame(ned, dim: int) -> tuple[float, ...]:
 
 
 def compile_route(
-    items: list[MissionItem], start: int, home, dim: int, here, cruise: float, acc_rad: float
+    items: list[MissionItem],
+    start: int,
+    home: tuple[float, float, float],
+    dim: int,
+    here: tuple[float, ...],
+    cruise: float,
+    acc_rad: float,
 ) -> TeamRoute | str:
     """The team route of ``items[start:]`` (module docstring), or why there is none.
 
@@ -127,7 +133,7 @@ class TeamProgress:
         while not nav.mission_done and nav.mission_current < seq:
             nav.finish_item()
 
-    def update(self, centre, now: float) -> None:
+    def update(self, centre: tuple[float, ...], now: float) -> None:
         """Check the current waypoint against the team's reference centre at time ``now``."""
         team, nav = self.team, self.nav
         if nav.mission is not self.items:
