@@ -145,7 +145,7 @@ def animate(
 
     ``speed``: simulated seconds per second of animation (default: the run fits in 30 s,
     at least real time).  ``fmt``: ``gif``, ``mp4`` (needs ffmpeg) or ``auto`` (MP4 when
-    ffmpeg is on the PATH, else GIF).  The static parts are drawn once; each frame redraws
+    :func:`find_ffmpeg` finds one, else GIF).  The static parts are drawn once; each frame redraws
     only the moving artists (blitting on the Agg canvas), and Pillow or ffmpeg encodes.
     """
     t0 = time.perf_counter()
@@ -156,11 +156,13 @@ def animate(
         speed = max(1.0, span / 30.0)
     if not (fps > 0 and speed > 0):
         raise ValueError("--fps and --speed must be positive")
-    ffmpeg = shutil.which("ffmpeg")
+    ffmpeg = find_ffmpeg()
     if fmt == "auto":
         fmt = "mp4" if ffmpeg else "gif"
     if fmt == "mp4" and not ffmpeg:
-        raise ValueError("MP4 needs ffmpeg on the PATH (or use --format gif)")
+        raise ValueError(
+            "MP4 needs ffmpeg: on the PATH, or `pip install 'refswarm[video]'` (or use --format gif)"
+        )
     path = Path(out) if out else run_dir / f"animation.{fmt}"
     frames = frame_samples(run.t, fps, speed)
     images = _frames(run, frames, fps, speed, dpi)
@@ -169,6 +171,22 @@ def animate(
     else:
         _write_gif(path, images, fps)
     return path, len(frames), time.perf_counter() - t0
+
+
+def find_ffmpeg() -> str | None:
+    """The ffmpeg executable: the one on the PATH, else the static build that the
+    ``imageio-ffmpeg`` package ships (the ``video`` extra), else None."""
+    found = shutil.which("ffmpeg")
+    if found:
+        return found
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        return None
+    try:
+        return imageio_ffmpeg.get_ffmpeg_exe()
+    except RuntimeError:  # the package without its binary
+        return None
 
 
 def scene(run: RunData, frames: np.ndarray, fps: float, speed: float, dpi: int):
@@ -291,4 +309,4 @@ def _write_mp4(ffmpeg: str, path: Path, images, fps: float) -> None:
             raise OSError(f"ffmpeg exited with status {proc.returncode}")
 
 
-__all__ = ["RunData", "animate", "caption", "frame_samples", "load_run", "scene"]
+__all__ = ["RunData", "animate", "caption", "find_ffmpeg", "frame_samples", "load_run", "scene"]

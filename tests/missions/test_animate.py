@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 from PIL import Image
-from refswarm.missions.animate import caption, load_run
+from refswarm.missions.animate import caption, find_ffmpeg, load_run
 from refswarm.missions.cli import main
 
 
@@ -40,3 +40,24 @@ def test_animate_writes_the_expected_frames_and_captions(tmp_path, capsys):
     assert "orders task" in mid and "pending at" in mid
     assert "pending" not in caption(run.decisions, run.task_names, last + 0.01)
     assert caption(run.decisions, run.task_names, first - 0.01) == ""
+
+
+def test_animate_writes_an_mp4_with_the_expected_frames_through_a_real_ffmpeg(tmp_path, capsys):
+    """``--format mp4`` pipes the same frames into ffmpeg (the one on the PATH, or the static
+    build of imageio-ffmpeg, a test dependency): H.264 with one frame per 1/fps of playback,
+    counted by decoding the file again."""
+    import imageio_ffmpeg  # a test dependency: never skipped
+
+    assert find_ffmpeg() is not None
+    run_dir = tmp_path / "run"
+    code = main(["run", "target-detection", "--transport", "inproc", "--quiet",
+                 "--duration", "3", "--out", str(run_dir)])  # fmt: skip
+    assert code in (0, 1)
+    capsys.readouterr()
+    assert main(["animate", str(run_dir), "--format", "mp4", "--fps", "10", "--speed", "1"]) == 0
+    mp4 = run_dir / "animation.mp4"
+    assert f"wrote {mp4} (31 frames" in capsys.readouterr().out  # t = 0, 0.1, ..., 3.0 s
+    frames, seconds = imageio_ffmpeg.count_frames_and_secs(str(mp4))
+    assert frames == 31 and abs(seconds - 3.1) < 0.05
+    with open(mp4, "rb") as f:
+        assert f.read(12)[4:8] == b"ftyp"  # an ISO-BMFF (MP4) file
