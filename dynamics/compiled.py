@@ -29,6 +29,8 @@ from pathlib import Path
 
 #: Environment variable naming the directory of the ahead-of-time kernel module.
 AOT_ENV = "REFSWARM_KERNELS"
+#: Its value for "the default build directory if it holds a build, else the JIT".
+AOT_AUTO = "auto"
 #: Modules that hold kernels (imported by :func:`ensure_aot` to collect the exports).
 KERNEL_MODULES = ("refswarm.dynamics.team_reference",)
 _EXPORTS: dict[str, tuple[str, Callable]] = {}
@@ -58,11 +60,22 @@ def module_name() -> str:
     return f"refswarm_kernels_{_sources_digest()}"
 
 
+def default_dir() -> Path:
+    """Where :func:`ensure_aot` builds: ``$REFSWARM_CACHE`` or ``~/.cache/refswarm``."""
+    root = os.environ.get("REFSWARM_CACHE") or Path.home() / ".cache" / "refswarm"
+    return Path(root) / "kernels"
+
+
 def _load_aot():
-    """The AOT module named by ``REFSWARM_KERNELS``, or None (then the JIT path is used)."""
+    """The AOT module named by ``REFSWARM_KERNELS``, or None (then the JIT path is used).
+    ``REFSWARM_KERNELS=auto`` (what ``refswarm run``, ``vehicle`` and ``sweep`` set when it is
+    unset): the build in :func:`default_dir` if there is one, else the JIT, silently."""
     directory = os.environ.get(AOT_ENV)
     if not directory:
         return None
+    auto = directory == AOT_AUTO
+    if auto:
+        directory = str(default_dir())
     name = module_name()
     for path in sorted(Path(directory).glob(f"{name}.*")):
         spec = importlib.util.spec_from_file_location(name, path)
@@ -71,6 +84,8 @@ def _load_aot():
         mod = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(mod)
         return mod
+    if auto:
+        return None
     print(
         f"refswarm: {AOT_ENV}={directory} holds no build of these kernels ({name}); "
         "compiling them in this process instead",
@@ -108,12 +123,6 @@ def export(name: str, signature: str) -> Callable[[Callable], Callable]:
         return fn
 
     return wrap
-
-
-def default_dir() -> Path:
-    """Where :func:`ensure_aot` builds: ``$REFSWARM_CACHE`` or ``~/.cache/refswarm``."""
-    root = os.environ.get("REFSWARM_CACHE") or Path.home() / ".cache" / "refswarm"
-    return Path(root) / "kernels"
 
 
 def ensure_aot(directory: Path | None = None, out=sys.stderr) -> Path | None:

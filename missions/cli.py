@@ -941,10 +941,15 @@ def _debug() -> bool:
 
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    if (sys.argv[1:] if argv is None else argv)[:1] == ["vehicle"]:
+    command = (sys.argv[1:] if argv is None else argv)[:1]
+    if command == ["vehicle"]:
         from refswarm.missions.lifetime import die_with_parent
 
         die_with_parent()  # before the heavy imports: a launcher's death ends it at once
+    if command in (["run"], ["vehicle"], ["sweep"]):
+        # the kernels' ahead-of-time build when there is one (no numba in this process; the
+        # same bits as the JIT: docs/determinism.md); set before any kernel module loads
+        os.environ.setdefault("REFSWARM_KERNELS", "auto")
     if not _debug():  # numerical warnings of a failing mission are reported as its failure
         warnings.filterwarnings("ignore", category=RuntimeWarning)
     parser = build_parser()

@@ -158,9 +158,9 @@ def prepare_kernels(env: dict, out=sys.stderr) -> str:
     (``docs/performance.md``): build the ahead-of-time module (printing "compiling kernels,
     once" the first time) and point the vehicles at it in ``env``; without a C toolchain,
     warm numba's cache instead, which the vehicles then load.  Returns "aot" or "jit"."""
-    from refswarm.dynamics.compiled import AOT_ENV, ensure_aot, warm_jit
+    from refswarm.dynamics.compiled import AOT_AUTO, AOT_ENV, ensure_aot, warm_jit
 
-    if env.get(AOT_ENV):
+    if env.get(AOT_ENV) and env[AOT_ENV] != AOT_AUTO:
         return "aot"
     built = ensure_aot(out=out)
     if built is not None:

@@ -22,7 +22,6 @@ from refswarm.missions.build import (
     validate,
 )
 from refswarm.missions.loader import MissionOrigin, dump_yaml, load, parse
-from refswarm.missions.plots import plot_run
 from refswarm.missions.reproduce.output import write_metrics
 from refswarm.missions.runner import RunResult, run
 from refswarm.missions.schema import Mission
@@ -95,6 +94,8 @@ def write_run(
     (out_dir / "overrides.json").write_text(json.dumps(asdict(ov), indent=2) + "\n")
     write_telemetry(out_dir / "telemetry.csv", result)
     if plot and len(result.recorder.ticks) > 1:
+        from refswarm.missions.plots import plot_run  # matplotlib: only when there is a figure
+
         plot_run(result, out_dir / "figure.png", log["decisions"])
 
 

@@ -269,12 +269,13 @@ def test_a_vehicle_that_cannot_start_fails_the_run_with_a_clear_message(tmp_path
     assert time.monotonic() - t < 30
 
 
-def test_sigint_of_refswarm_run_stops_every_process_within_5_s(tmp_path):
+def test_sigint_of_refswarm_run_stops_every_process_within_2_s(tmp_path):
     """--realtime: the 45-s mission takes 45 s of wall time on any machine, so the Ctrl-C
     about 2 s after every vehicle joined always interrupts it (in lockstep a machine faster
-    than ~26x real time finished first and returned 0).  Stop time: the launcher's 1 s SIGTERM
-    grace, SIGKILL, the results written; measured 1.86 s, and 1.93 s with a CPU hog on both
-    cores: the 5 s bound leaves 2.6x for a busier machine (a faster one only shortens it)."""
+    than ~26x real time finished first and returned 0).  Stop time, the results written:
+    the issue's 2 s.  The old launcher took 1.9-2.4 s, 1.65 s of it loading numba's JIT cache
+    to score the run after its vehicles had gone; it now runs the vehicles' ahead-of-time
+    kernels (and imports matplotlib only to draw): 0.25-0.7 s, 0.4 s with a CPU hog."""
     out = tmp_path / "run"
     env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1")
     proc = subprocess.Popen(
@@ -300,7 +301,7 @@ def test_sigint_of_refswarm_run_stops_every_process_within_5_s(tmp_path):
         rc = proc.wait(10)
         stop_s = time.monotonic() - t
         assert rc == 130, proc.stderr.read()
-        assert stop_s < 5.0, stop_s
+        assert stop_s < 2.0, stop_s
         print(f"Ctrl-C -> every process gone in {stop_s:.2f} s")
         for p in pids:
             assert not Path(f"/proc/{p}").exists() or _zombie(p)
@@ -416,9 +417,9 @@ def test_ctrl_c_of_the_process_group_twice_ends_all_cleanly_and_collects(tmp_pat
         took = time.monotonic() - t
         stderr = proc.stderr.read()
         assert rc == 130, stderr
-        # measured 0.8-1.5 s for the launcher in lockstep; a --realtime run's stop was measured
-        # at 1.86 s (1.93 s with a CPU hog): the bound leaves scheduling room on a busy machine
-        assert gone and took < 5.0, took
+        # the issue's 2 s: measured 0.25-0.4 s, with or without a CPU hog (the old launcher
+        # took 2.4 s, loading numba's JIT cache to score the run)
+        assert gone and took < 2.0, took
         logs = [p.read_text() for p in (out / "logs").glob("vehicle-*.log")]
         assert len(logs) == 4
         assert all("internal error" not in text for text in [stderr, *logs])
