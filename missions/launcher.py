@@ -72,6 +72,7 @@ from refswarm.missions.lifetime import BEAT_S, PARENT_ENV, start_timeout
 from refswarm.missions.loader import load
 from refswarm.missions.records import VehicleRecord
 from refswarm.missions.runner import Monitor, Recorder, RunResult, observe, record, tail_start
+from refswarm.missions.scoring import SUMMARY_METRICS, TRAFFIC_METRICS
 from refswarm.missions.vehicle_process import KEY_ENV, team_key
 from refswarm.missions.wire import ControlReceiver, ControlSender, Rejections, wire_key
 
@@ -89,45 +90,8 @@ INTERRUPT_COLLECT_S = 0.8
 #: ... after letting the batch under way finish for up to this long (its ground truth and
 #: the vehicles' summaries then describe the same tick).
 INTERRUPT_GRACE_S = 0.4
-#: Traffic counters of a vehicle that ran past the last tick the launcher recorded: null then.
-TRAFFIC_METRICS = (
-    "comm_bytes",
-    "comm_messages",
-    "bandwidth_saving",
-    "rejected_forged",
-    "rejected_malformed",
-    "rejected_replayed",
-    "retransmissions",
-    "acks",
-    "reports",
-    "stale_decisions",
-    "repair_give_ups",
-    "checksum_mismatches",
-)
 #: How long the end of a run waits for the vehicles' summaries.
 SUMMARY_TIMEOUT_S = 30.0
-#: Metrics computed from the vehicles' summaries: null when a summary could not be collected.
-SUMMARY_METRICS = (
-    "vehicles_lost",
-    "decisions",
-    "decision_latency_max_s",
-    "replica_divergence_max_m",
-    "comm_bytes",
-    "comm_messages",
-    "saturation_violations",
-    "bandwidth_saving",
-    "replicas_bit_identical",
-    "decisions_undelivered",
-    "rejected_forged",
-    "rejected_malformed",
-    "rejected_replayed",
-    "retransmissions",
-    "acks",
-    "reports",
-    "stale_decisions",
-    "repair_give_ups",
-    "checksum_mismatches",
-)
 
 
 class LaunchError(RuntimeError):

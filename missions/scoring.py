@@ -38,6 +38,31 @@ METRIC_KEYS = (
     "baseline_broadcast_bytes",
     "saturation_violations",
 )
+#: The vehicles' own counters of their link and delivery (refswarm.comms.reliable).
+LINK_COUNTERS = (
+    "rejected_forged",
+    "rejected_malformed",
+    "rejected_replayed",
+    "retransmissions",
+    "acks",
+    "reports",
+    "stale_decisions",
+    "repair_give_ups",
+    "checksum_mismatches",
+)
+#: Traffic metrics: unknown (null) for a vehicle that ran past the last recorded tick.
+TRAFFIC_METRICS = ("comm_bytes", "comm_messages", "bandwidth_saving", *LINK_COUNTERS)
+#: Metrics computed from the vehicles' summaries: unknown (null) when one is missing.
+SUMMARY_METRICS = (
+    "vehicles_lost",
+    "decisions",
+    "decision_latency_max_s",
+    "replica_divergence_max_m",
+    "saturation_violations",
+    "replicas_bit_identical",
+    "decisions_undelivered",
+    *TRAFFIC_METRICS,
+)
 #: Further metrics (docs/ch10-cooperative.md §5 claims) that criteria may use.
 EXTRA_KEYS = (
     "bandwidth_saving",
@@ -50,15 +75,7 @@ EXTRA_KEYS = (
     "final_max_desired_offset_m",
     "max_reference_speed_mps",
     "first_detection_s",
-    "rejected_forged",
-    "rejected_malformed",
-    "rejected_replayed",
-    "retransmissions",
-    "acks",
-    "reports",
-    "stale_decisions",
-    "repair_give_ups",
-    "checksum_mismatches",
+    *LINK_COUNTERS,
     "min_separation_t_s",
     "decision_lead_max_s",
     "decisions_applied_on_time",
@@ -390,8 +407,11 @@ def score(result: RunResult) -> tuple[dict, dict]:
 __all__ = [
     "CRITERION_SYNTAX",
     "EXTRA_KEYS",
+    "LINK_COUNTERS",
     "METRIC_DOCS",
     "METRIC_KEYS",
+    "SUMMARY_METRICS",
+    "TRAFFIC_METRICS",
     "WALL_CLOCK_KEYS",
     "canonical",
     "check_criterion",

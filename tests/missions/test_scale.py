@@ -57,7 +57,8 @@ def test_64_ideal_vehicles_over_zenoh_none_lost_and_replicas_identical(tmp_path)
     res, fig = run_processes(path, None, LaunchOptions(log_dir=logs))
     assert vehicle_processes(fig["run_id"]) == []
     assert fig["kernels"] == "aot"
-    assert fig["vehicles_crashed"] == []
+    tails = {p.name: p.read_text()[-300:] for p in sorted(logs.glob("vehicle-*.log"))[:3]}
+    assert fig["vehicles_crashed"] == [], (fig["lost_because"], tails)
     assert not fig["interrupted"]
     scn = res.scenario
     assert len(scn.vehicles) == N
