@@ -55,3 +55,29 @@ def test_partition_heals_into_one_order_centralized_and_decentralized():
             assert len({e["issuer"] for e in inv}) == 2, inv
         # (safety is not asserted: an order replayed 14 s late can bring vehicles close,
         # docs/reliable-delivery.md "Partitions")
+
+
+def test_the_catch_up_works_over_zenoh_as_in_process(tmp_path):
+    """The same outage, each vehicle its own process over Zenoh: vehicle 4 asks a teammate
+    for the log over the team channel (a ``log_request`` report; the answer is the decision
+    log's messages again), rebuilds from the start and ends with the in-process run's
+    results, bit for bit (the wall-clock metrics aside)."""
+    from refswarm.missions.launcher import LaunchOptions, run_processes
+    from refswarm.missions.loader import dump_yaml
+
+    from tests.missions.zenoh_helpers import strip, vehicle_processes
+
+    cut = PartitionSpec(from_s=10.0, to_s=30.0, a=[1, 2, 3], b=[4])
+    mission, lines, source = _formation(
+        duration_s=34.0, history_s=5.0, link=LinkSpec(delay_s=0.5, partitions=[cut])
+    )
+    path = tmp_path / "catch-up.yaml"
+    path.write_text(dump_yaml(mission.model_dump(mode="json", by_alias=True, exclude_none=True)))
+    res, fig = run_processes(path, None, LaunchOptions(log_dir=tmp_path / "logs"))
+    assert vehicle_processes(fig["run_id"]) == []
+    sc, log = score(res)
+    (entry,) = log["decisions"]
+    assert entry["applied"]["4"]["status"] == "rebuilt"
+    m, ref = sc["metrics"], score(run(build(*load(path))))[0]["metrics"]
+    assert m["decisions_undelivered"] == 0 and m["replicas_bit_identical"]
+    assert strip(sc) == strip({"metrics": ref})
