@@ -25,7 +25,11 @@ lockstep a slow vehicle is waiting its turn, so the deadline adapts to load:
     answer of the last RECENT_BATCHES batches and the time the other vehicles took in this one,
 
 and a locally started vehicle whose process has used CPU within the last D seconds (it is
-computing, not frozen) gets until ``max(answer_timeout_s, 3 D)``.  ``--realtime`` uses the
+computing, not frozen) gets until ``max(answer_timeout_s, 3 D)``.  Time during which the
+launcher itself did not run (a gap of more than :data:`STALL_S` between two looks at the
+answers) does not count, and a missed deadline is confirmed by :data:`CONFIRM_S` more (the
+answers queued meanwhile come in): a starved launcher once declared all 64 vehicles of a
+run lost at once.  ``--realtime`` uses the
 same rule: its lease is D (at least :data:`DEADLINE_MIN_S` after the clock message; a 1 s
 lease killed vehicles that a loaded machine had merely slowed down).  Liveliness tokens decide
 nothing (a foreign session can declare them).  The clock stops waiting for a lost vehicle, the next ``clock``
@@ -85,6 +89,12 @@ REALTIME_BATCH_S = 0.02
 DEADLINE_MIN_S = 2.0
 DEADLINE_FACTOR = 4.0
 RECENT_BATCHES = 20
+#: A look at the answers later than this after the previous one means this process was not
+#: running (a loaded machine); that time does not count against the vehicles' deadline.
+STALL_S = 0.25
+#: A missed deadline is confirmed by one more wait this long before a vehicle is declared
+#: lost (as a vehicle confirms its launcher's silence).
+CONFIRM_S = 0.5
 #: After SIGINT / SIGTERM, how long the launcher waits for the vehicles' summaries.
 INTERRUPT_COLLECT_S = 0.8
 #: ... after letting the batch under way finish for up to this long (its ground truth and
@@ -629,6 +639,8 @@ def run_processes(
             t_sent = time.monotonic()
             cpu.start(t_sent, [v for v in ids if v not in dead])
             t_others = 0.0  # when the last vehicle to answer so far answered (since t_sent)
+            # time this process itself was not running (a loaded machine): not the vehicles'
+            stalled, last_look, confirm_at = 0.0, t_sent, None
             while True:
                 signals.check(INTERRUPT_GRACE_S)  # the batch under way is usually complete
                 for vid, proc in team.procs.items():
@@ -661,12 +673,17 @@ def run_processes(
                 if not pending:
                     break
                 now = time.monotonic()
-                waited = now - t_sent
+                stalled += max(0.0, now - last_look - STALL_S)
+                last_look = now
+                waited = now - t_sent - stalled
                 limit = max(DEADLINE_MIN_S, DEADLINE_FACTOR * max([t_others, *recent]))
                 stats["deadline_max_s"] = max(stats["deadline_max_s"], limit)
+                stats["launcher_stalled_s"] = max(stats.get("launcher_stalled_s", 0.0), stalled)
                 if waited > DEADLINE_MIN_S / 2:
                     cpu.sample(now)
-                if waited > limit:
+                if waited > limit and confirm_at is None:
+                    confirm_at = now + CONFIRM_S  # answers queued while this process was
+                elif waited > limit and now >= confirm_at:  # starved come in meanwhile
                     for vid in pending:
                         cap = max(opts.answer_timeout_s, 3 * limit)
                         if waited < cap and cpu.busy_within(vid, now, limit):
