@@ -72,7 +72,7 @@ from types import SimpleNamespace
 import numpy as np
 from refswarm.comms.transport import TrafficStats
 from refswarm.missions.build import Overrides, build
-from refswarm.missions.lifetime import BEAT_S, PARENT_ENV, start_timeout
+from refswarm.missions.lifetime import BEAT_S, PARENT_ENV, death_signal_preexec, start_timeout
 from refswarm.missions.loader import load
 from refswarm.missions.records import VehicleRecord
 from refswarm.missions.runner import Monitor, Recorder, RunResult, observe, record, tail_start
@@ -475,6 +475,7 @@ def run_processes(
         env.setdefault("OPENBLAS_NUM_THREADS", "1")
         figures["kernels"] = prepare_kernels(env)
         t_spawn = time.monotonic()
+        arm_death_signal = death_signal_preexec()
         log_dir = opts.log_dir
         if log_dir is not None:
             log_dir.mkdir(parents=True, exist_ok=True)
@@ -497,6 +498,7 @@ def run_processes(
                 stderr=subprocess.STDOUT,
                 stdin=subprocess.DEVNULL,
                 cwd=os.getcwd(),
+                preexec_fn=arm_death_signal,  # dies with this process, from its first instant
             )
             if out is not subprocess.DEVNULL:
                 out.close()

@@ -50,6 +50,27 @@ def die_with_parent() -> bool:
     return True
 
 
+def death_signal_preexec():
+    """For ``subprocess.Popen(preexec_fn=...)`` on Linux: a function that arms the
+    parent-death signal in the child between fork and exec (it survives exec), so a vehicle
+    dies with its launcher even before its interpreter has started; None elsewhere.  It only
+    calls ``prctl`` through a libc handle opened here, in the parent."""
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes
+
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    sig = int(signal.SIGTERM)
+
+    def arm() -> None:
+        prctl(_PR_SET_PDEATHSIG, sig, 0, 0, 0)
+
+    return arm
+
+
 def parent_gone() -> bool:
     """True when this process was started by a launcher (:data:`PARENT_ENV`) that is gone."""
     parent = os.environ.get(PARENT_ENV)
@@ -61,6 +82,7 @@ __all__ = [
     "PARENT_ENV",
     "WATCHDOG_CONFIRM_S",
     "WATCHDOG_S",
+    "death_signal_preexec",
     "die_with_parent",
     "parent_gone",
     "start_timeout",

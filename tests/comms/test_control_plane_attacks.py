@@ -28,6 +28,7 @@ from refswarm.comms.zenoh_security import credentials  # noqa: E402
 from refswarm.comms.zenoh_session import EmbeddedRouter, ZenohBus  # noqa: E402
 from refswarm.comms.zenoh_transport import FRAME_BYTES, make_frame  # noqa: E402
 from refswarm.missions.build import Overrides  # noqa: E402
+from refswarm.missions.loader import dump_yaml  # noqa: E402
 from refswarm.missions.rundir import LIBRARY  # noqa: E402
 from refswarm.missions.wire import ControlReceiver, ControlSender, pack, wire_key  # noqa: E402
 
@@ -183,8 +184,8 @@ def test_a_forged_alive_token_does_not_hide_a_frozen_vehicle(tmp_path):
     assert res.recorder.alive[-1].tolist() == [True, True, False, True]
 
 
-def _launch_orphan_test(tmp_path, run_id: str, endpoint: str, env: dict, by_hand: bool):
-    mission = str(LIBRARY / "target-detection.yaml")
+def _launch_orphan_test(tmp_path, run_id, endpoint, env, by_hand, mission=None):
+    mission = str(mission or LIBRARY / "target-detection.yaml")
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "refswarm", "run", mission, "--quiet", "--out", str(out)]
     cmd += ["--zenoh-connect", endpoint, "--run-id", run_id]
@@ -287,28 +288,32 @@ def test_a_killed_launcher_leaves_no_vehicle_whatever_an_outsider_declares(tmp_p
 
 
 def test_a_launcher_killed_while_its_vehicles_start_takes_them_at_once(tmp_path):
-    """The launcher is SIGKILLed as soon as it has started its vehicles, with a CPU hog on
-    both cores so that they are still importing and building.  The old vehicles armed the
-    parent-death signal only after their imports and then, flagged, finished building,
-    opened the session and only then left: seconds under load (the cause of this file's
-    killed-launcher test failing under the full suite).  Now the signal is armed first
-    thing and keeps its default action until the vehicle runs: each child ends within 3 s
-    (measured 0.6 s: the interpreter starting; the old code took 5.3 s).  ``team.json`` is written once all have joined: it is not there
-    yet."""
+    """A 12-vehicle launcher is SIGKILLed while it is still starting its vehicles (3 of
+    them exist), with a CPU hog on both cores.  The old vehicles armed the parent-death
+    signal only after their imports and then, flagged, finished building, opened the
+    session and only then left: 5.3-8.4 s under a hog (the cause of the killed-launcher test
+    above failing under the full suite).  Now the launcher arms it in each child before
+    exec and SIGTERM keeps its default action until the vehicle runs: every vehicle of the
+    run is gone within the issue's 3 s (measured 0.07-0.13 s)."""
+    from tests.missions.test_scale import ideal_team
+
     run_id = "starting"
+    mission = tmp_path / "team-12.yaml"
+    mission.write_text(dump_yaml(ideal_team(12, 3.0)))
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
     with EmbeddedRouter() as router, cpu_hog(4):
         launcher, _, team = _launch_orphan_test(
-            tmp_path, run_id, router.endpoint, env, by_hand=False
+            tmp_path, run_id, router.endpoint, env, by_hand=False, mission=mission
         )
         try:
-            started = wait_until(lambda: len(_vehicle_children(launcher.pid)) == 3, 180, 0.002)
+            started = wait_until(lambda: len(_vehicle_children(launcher.pid)) >= 3, 180, 0.002)
             assert started, (tmp_path / "launcher.log").read_text()[-2000:]
             pids = _vehicle_children(launcher.pid)
             took, left = _gone_after_kill(launcher, pids)
-            print(f"vehicles still starting were gone {took:.2f} s after the SIGKILL")
+            print(f"{len(pids)} vehicles still starting were gone {took:.2f} s after the SIGKILL")
             assert not left and took < 3.0, (took, left)
-            assert not team.exists()
+            assert vehicle_processes(run_id) == []  # nor any the launcher forked meanwhile
+            assert not team.exists()  # the team had not joined
         finally:
             _end(run_id, launcher)
 
