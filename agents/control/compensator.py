@@ -28,6 +28,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from refswarm.agents.control.compensator_kernel import compensator_rates, pack_constants
 from refswarm.agents.control.derivative_estimator import DerivativeEstimatorGains, estimator_rates
 from refswarm.agents.control.design import (
     DesignError,
@@ -215,6 +216,7 @@ class AdaptiveCompensator:
         self._G3T = d.Gamma3.T
         self._Ku = d.Ku
         self._kl = d.k_lambda
+        self._packed, self._dims = pack_constants(self) if variant != "V3" else (None, None)
         self._x0 = self._initial_state(initial)
 
     # ----------------------------------------------------------------- state handling
@@ -284,17 +286,41 @@ class AdaptiveCompensator:
         """All of §3.3 at one point: returns ``(dxc, outputs)``.
 
         ``outputs`` holds the algebraic signals e, e_u, u_d, r, du_star (candidate rate),
-        du (applied rate), sigma (limiting factors).
+        du (applied rate), sigma (limiting factors).  Variants V0-V2 run the compiled kernel
+        :func:`refswarm.agents.control.compensator_kernel.compensator_rates`; V3 (the
+        derivative estimator in place of the closed form) is evaluated here.
         """
+        if self.variant == "V3":
+            return self._evaluate_v3(xc, x, r_d)
+        n, m = self.n, self.m
+        x = np.ascontiguousarray(x, dtype=float)
+        F = np.ascontiguousarray(self.design.regressor(x), dtype=float)
+        J = np.ascontiguousarray(self.design.jacobian(x), dtype=float).reshape(self.s, n)
+        dxc = np.empty(self.n_states)
+        out = np.empty(n + 6 * m)
+        lim = self.limits
+        compensator_rates(
+            np.ascontiguousarray(xc, dtype=float), x, F, J,
+            np.ascontiguousarray(r_d, dtype=float).reshape(m), self._packed, self._dims,
+            float(lim.u_max), float(lim.du_max), dxc, out,
+        )  # fmt: skip
+        o = out[n:].reshape(6, m)
+        outputs = {
+            "e": out[:n], "e_u": o[0], "u_d": o[1], "r": o[2], "du_star": o[3], "du": o[4],
+            "sigma": o[5],
+        }  # fmt: skip
+        return dxc, outputs
+
+    def _evaluate_v3(self, xc: np.ndarray, x: np.ndarray, r_d: np.ndarray):
+        """Corollary 2.3.1 (V3): (2.52)-(2.53) with the derivative estimator (2.64)-(2.66)."""
         n, m, s = self.n, self.m, self.s
         sl = self.slices
-        Lam = None if self._Lam_is_identity else self._Lam
+        Lam = self._Lam
         xr2 = xc[sl["xr2"]]
         u = xc[sl["u"]]
         Theta1 = xc[sl["Theta1"]].reshape(m, s + m + n)
         Theta_r = xc[sl["Theta_r"]].reshape(m, m)
         Theta3 = xc[sl["Theta3"]].reshape(m, n)
-        # 1-3: errors and regressors; phi1 = [F; K e; -1/2 k_lambda P e] (2.10)
         e = x - xc[sl["xr1"]]
         p = self._P @ e
         p2 = p[n - m :]
@@ -303,58 +329,32 @@ class AdaptiveCompensator:
         G1phi1 = self._G1 @ phi1
         Grxr2 = self._Gr @ xr2
         a_r = xr2 @ Grxr2
-        dxr1 = self._ArBr @ xc[: n + m]  # A_r x_r1 + B_r x_r2, x_r1 and x_r2 are adjacent
+        dxr1 = self._ArBr @ xc[: n + m]
         Tinv_xr2 = self._Tr_inv @ xr2
         dxc = np.empty_like(xc)
-        if self.variant != "V3":
-            Theta2 = xc[sl["Theta2"]].reshape(n, s + m)
-            JN = self._JN
-            JN[:s] = self.design.jacobian(x)
-            Theta12 = Theta1[:, s:]
-            # 4-6
-            ud = Theta1 @ phi1 + Theta_r @ xr2
-            h = Theta1 @ JN  # Lambda (Theta11 F' + Theta12 N) of (2.37)
-            inner = -(phi1 @ G1phi1 + a_r) * p2 - Theta12 @ (self._N @ dxr1) - Theta_r @ Tinv_xr2
-            if Lam is not None:
-                ud = Lam @ ud
-                h = Lam @ h
-                inner = Lam @ inner
-            eu = u - ud
-            phi2 = np.concatenate([F, u])
-            # 9: the r-independent part of f_c (2.67)-(2.68), sign-corrected (F4)
-            c = inner + h @ (self._Ar @ x + Theta2 @ phi2) - 2.0 * (Theta3 @ p) - self._Ku @ eu
-            dxc[sl["Theta2"]] = ((-(h.T @ eu))[:, None] * (self._G2 @ phi2)).ravel()
-        else:
-            Lam = self._Lam
-            nu = xc[sl["nu"]]
-            k2 = xc[sl["k2"]]
-            ud1 = Lam @ (Theta1 @ phi1)
-            dnu, dk2 = estimator_rates(ud1 - nu, k2, self.estimator)
-            ud = nu + Lam @ (Theta_r @ xr2)
-            eu = u - ud
-            # (2.52)-(2.53) with the dot of F31 restored
-            c = dnu + Lam @ (-a_r * p2 - Theta_r @ Tinv_xr2) - 2.0 * (Theta3 @ p) - self._Ku @ eu
-            dxc[sl["nu"]] = dnu
-            dxc[sl["k2"]] = dk2
+        nu = xc[sl["nu"]]
+        k2 = xc[sl["k2"]]
+        ud1 = Lam @ (Theta1 @ phi1)
+        dnu, dk2 = estimator_rates(ud1 - nu, k2, self.estimator)
+        ud = nu + Lam @ (Theta_r @ xr2)
+        eu = u - ud
+        # (2.52)-(2.53) with the dot of F31 restored
+        c = dnu + Lam @ (-a_r * p2 - Theta_r @ Tinv_xr2) - 2.0 * (Theta3 @ p) - self._Ku @ eu
+        dxc[sl["nu"]] = dnu
+        dxc[sl["k2"]] = dk2
         # 10-13: H(S, r) = c + M r, limit, and the exact inverse (2.73)
-        M = Theta_r @ self._Tr_inv if Lam is None else Lam @ Theta_r @ self._Tr_inv
+        M = Lam @ Theta_r @ self._Tr_inv
         w = c + M @ r_d
         lim = self.limits
-        if self.variant == "V0":
-            sig = np.ones(m)
-            du = w
+        sig = sigma_star(u, w, lim.u_max, lim.du_max)
+        du = sig * w
+        if np.all(sig == 1.0):
             r = r_d
         else:
-            sig = sigma_star(u, w, lim.u_max, lim.du_max)
-            du = sig * w
-            if self.variant == "V2" or np.all(sig == 1.0):
-                r = r_d
-            else:
-                r = r_d + ((du - w) / M[0, 0] if m == 1 else np.linalg.solve(M, du - w))
+            r = r_d + ((du - w) / M[0, 0] if m == 1 else np.linalg.solve(M, du - w))
         dxc[sl["xr1"]] = dxr1
         dxc[sl["xr2"]] = self._Tr_inv @ (r - xr2)
         dxc[sl["u"]] = du
-        # 16: adaptation (2.42), (2.43), (2.45)
         dxc[sl["Theta1"]] = ((-p2)[:, None] * G1phi1).ravel()
         dxc[sl["Theta_r"]] = ((-p2)[:, None] * Grxr2).ravel()
         dxc[sl["Theta3"]] = (eu[:, None] * (self._G3T @ p)).ravel()

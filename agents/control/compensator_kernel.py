@@ -1,0 +1,337 @@
+"""The compiled right-hand side of the Theorem 2.3.1 / 2.4.1 compensator (§3.3 of
+docs/ch02-saturation.md), one numba kernel for every caller.
+
+:func:`compensator_core` is the whole of §3.3 at one point: errors and regressors (2.10), the
+closed-form ``u_d`` and its derivative (2.35)-(2.38), the rate (2.41) in its affine form
+``H(S, r) = c + M r`` (2.67)-(2.68) (sign correction F4, Lyapunov weight ½ on Theta2, F5), the
+limiting factors sigma* of (2.70)-(2.72), the exact inverse (2.73) and the update laws
+(2.42)-(2.45).  The regressor ``F(x)`` and its Jacobian ``F'(x)`` are inputs (arrays), so the
+same kernel serves the Chapter 2 reproductions (their plants' regressors evaluated in Python)
+and the point-mass vehicle's fused tick (:mod:`refswarm.agents.pointmass_tick`).
+
+Determinism (``docs/determinism.md``): plain loops, sums in index order, no BLAS, no
+``fastmath``; the small linear solve of (2.73) is Gaussian elimination with partial pivoting in
+a fixed order.  The numpy form this replaced is the test oracle
+(``tests/agents/control/compensator_oracle.py``).
+
+Packed constants (:func:`pack_constants`, row-major): ``P (n,n), N (m+n,n), [A_r B_r] (n,n+m),
+T_r^-1 (m,m), Gamma1 (q,q), Gamma_r (m,m), Gamma2 (s+m,s+m), Gamma3' (n,n), K_u (m,m),
+Lambda (m,m)`` with ``q = s+m+n``; ``dims = [n, m, s, variant (0=V0, 1=V1, 2=V2),
+Lambda is I]``.  Outputs ``out = [e (n), e_u, u_d, r, du_star, du, sigma (m each)]``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from refswarm.dynamics.compiled import export, kernel
+
+VARIANT_CODES = {"V0": 0, "V1": 1, "V2": 2}
+
+
+def pack_constants(ctrl) -> tuple[np.ndarray, np.ndarray]:
+    """``(c, dims)`` of an :class:`~refswarm.agents.control.compensator.AdaptiveCompensator`."""
+    parts = [
+        ctrl._P,
+        ctrl._N,
+        ctrl._ArBr,
+        ctrl._Tr_inv,
+        ctrl._G1,
+        ctrl._Gr,
+        ctrl._G2,
+        ctrl._G3T,
+        ctrl._Ku,
+        ctrl._Lam,
+    ]
+    c = np.ascontiguousarray(np.concatenate([np.asarray(p, float).ravel() for p in parts]))
+    dims = np.array(
+        [ctrl.n, ctrl.m, ctrl.s, VARIANT_CODES[ctrl.variant], int(ctrl._Lam_is_identity)],
+        dtype=np.int64,
+    )
+    return c, dims
+
+
+@kernel
+def _solve_small(A, b, x):  # pragma: no cover - compiled
+    """``x = A^{-1} b`` for a small dense ``A`` (m x m): Gaussian elimination, partial pivoting."""
+    m = b.shape[0]
+    M = A.copy()
+    y = b.copy()
+    for k in range(m):
+        piv = k
+        best = abs(M[k, k])
+        for i in range(k + 1, m):
+            if abs(M[i, k]) > best:
+                best = abs(M[i, k])
+                piv = i
+        if piv != k:
+            for j in range(m):
+                t = M[k, j]
+                M[k, j] = M[piv, j]
+                M[piv, j] = t
+            t = y[k]
+            y[k] = y[piv]
+            y[piv] = t
+        for i in range(k + 1, m):
+            f = M[i, k] / M[k, k]
+            for j in range(k, m):
+                M[i, j] -= f * M[k, j]
+            y[i] -= f * y[k]
+    for i in range(m - 1, -1, -1):
+        acc = y[i]
+        for j in range(i + 1, m):
+            acc -= M[i, j] * x[j]
+        x[i] = acc / M[i, i]
+
+
+@kernel
+def _mv(c, off, rows, cols, v, out):  # pragma: no cover - compiled
+    """``out = A v`` for the row-major ``rows x cols`` matrix ``A`` stored at ``c[off:]``."""
+    for i in range(rows):
+        acc = 0.0
+        for j in range(cols):
+            acc += c[off + i * cols + j] * v[j]
+        out[i] = acc
+
+
+@kernel
+def compensator_core(xc, x, F, J, r_d, c, dims, u_max, du_max, dxc, out):  # pragma: no cover
+    """``dxc`` and the algebraic outputs of §3.3 at ``(xc, x, r_d)``; see the module docstring."""
+    n, m, s, variant, lam_id = dims[0], dims[1], dims[2], dims[3], dims[4]
+    q = s + m + n
+    k2 = s + m
+    # offsets of the constants
+    oP = 0
+    oN = oP + n * n
+    oAB = oN + (m + n) * n
+    oTi = oAB + n * (n + m)
+    oG1 = oTi + m * m
+    oGr = oG1 + q * q
+    oG2 = oGr + m * m
+    oG3 = oG2 + k2 * k2
+    oKu = oG3 + n * n
+    oLam = oKu + m * m
+    # offsets of the state
+    o2 = n
+    ou = n + m
+    o1 = n + 2 * m
+    oR = o1 + m * q
+    oT2 = oR + m * m
+    oT3 = oT2 + n * k2
+    xr2 = xc[o2 : o2 + m]
+    u = xc[ou : ou + m]
+    e = np.empty(n)
+    for i in range(n):
+        e[i] = x[i] - xc[i]
+    p = np.empty(n)
+    _mv(c, oP, n, n, e, p)
+    Ne = np.empty(m + n)
+    _mv(c, oN, m + n, n, e, Ne)
+    phi1 = np.empty(q)
+    phi1[:s] = F
+    phi1[s:] = Ne
+    G1phi1 = np.empty(q)
+    _mv(c, oG1, q, q, phi1, G1phi1)
+    Grxr2 = np.empty(m)
+    _mv(c, oGr, m, m, xr2, Grxr2)
+    a_r = 0.0
+    for i in range(m):
+        a_r += xr2[i] * Grxr2[i]
+    dxr1 = np.empty(n)
+    _mv(c, oAB, n, n + m, xc[: n + m], dxr1)
+    Tinv_xr2 = np.empty(m)
+    _mv(c, oTi, m, m, xr2, Tinv_xr2)
+    pg = 0.0
+    for j in range(q):
+        pg += phi1[j] * G1phi1[j]
+    Ndxr1 = np.empty(m + n)
+    _mv(c, oN, m + n, n, dxr1, Ndxr1)
+    ud = np.empty(m)
+    h = np.empty((m, n))
+    inner = np.empty(m)
+    for i in range(m):
+        a = 0.0
+        for j in range(q):
+            a += xc[o1 + i * q + j] * phi1[j]
+        b = 0.0
+        for j in range(m):
+            b += xc[oR + i * m + j] * xr2[j]
+        ud[i] = a + b
+        for j in range(n):
+            acc = 0.0
+            for k in range(s):
+                acc += xc[o1 + i * q + k] * J[k, j]
+            for k in range(m + n):
+                acc += xc[o1 + i * q + s + k] * c[oN + k * n + j]
+            h[i, j] = acc
+        t12 = 0.0
+        for k in range(m + n):
+            t12 += xc[o1 + i * q + s + k] * Ndxr1[k]
+        tr = 0.0
+        for k in range(m):
+            tr += xc[oR + i * m + k] * Tinv_xr2[k]
+        inner[i] = (-(pg + a_r) * p[n - m + i] - t12) - tr
+    if lam_id == 0:
+        ud0 = ud.copy()
+        h0 = h.copy()
+        in0 = inner.copy()
+        for i in range(m):
+            a = 0.0
+            b = 0.0
+            for k in range(m):
+                a += c[oLam + i * m + k] * ud0[k]
+                b += c[oLam + i * m + k] * in0[k]
+            ud[i] = a
+            inner[i] = b
+            for j in range(n):
+                acc = 0.0
+                for k in range(m):
+                    acc += c[oLam + i * m + k] * h0[k, j]
+                h[i, j] = acc
+    eu = np.empty(m)
+    for i in range(m):
+        eu[i] = u[i] - ud[i]
+    phi2 = np.empty(k2)
+    phi2[:s] = F
+    phi2[s:] = u
+    # Ar x + Theta2 phi2
+    v = np.empty(n)
+    for i in range(n):
+        a = 0.0
+        for j in range(n):
+            a += c[oAB + i * (n + m) + j] * x[j]
+        b = 0.0
+        for j in range(k2):
+            b += xc[oT2 + i * k2 + j] * phi2[j]
+        v[i] = a + b
+    ku = np.empty(m)
+    _mv(c, oKu, m, m, eu, ku)
+    cc = np.empty(m)
+    for i in range(m):
+        hv = 0.0
+        for j in range(n):
+            hv += h[i, j] * v[j]
+        t3 = 0.0
+        for j in range(n):
+            t3 += xc[oT3 + i * n + j] * p[j]
+        cc[i] = ((inner[i] + hv) - 2.0 * t3) - ku[i]
+    # dTheta2 = -(h' eu) (G2 phi2)'
+    G2phi2 = np.empty(k2)
+    _mv(c, oG2, k2, k2, phi2, G2phi2)
+    for i in range(n):
+        hte = 0.0
+        for k in range(m):
+            hte += h[k, i] * eu[k]
+        for j in range(k2):
+            dxc[oT2 + i * k2 + j] = -hte * G2phi2[j]
+    # M = (Lambda) Theta_r T_r^-1
+    Mt = np.empty((m, m))
+    for i in range(m):
+        for j in range(m):
+            acc = 0.0
+            for k in range(m):
+                acc += xc[oR + i * m + k] * c[oTi + k * m + j]
+            Mt[i, j] = acc
+    if lam_id == 0:
+        LT = np.empty((m, m))
+        for i in range(m):
+            for j in range(m):
+                acc = 0.0
+                for k in range(m):
+                    acc += c[oLam + i * m + k] * xc[oR + k * m + j]
+                LT[i, j] = acc
+        for i in range(m):
+            for j in range(m):
+                acc = 0.0
+                for k in range(m):
+                    acc += LT[i, k] * c[oTi + k * m + j]
+                Mt[i, j] = acc
+    w = np.empty(m)
+    for i in range(m):
+        acc = 0.0
+        for j in range(m):
+            acc += Mt[i, j] * r_d[j]
+        w[i] = cc[i] + acc
+    sig = np.ones(m)
+    du = np.empty(m)
+    r = r_d.copy()
+    if variant == 0:
+        du[:] = w
+    else:
+        limited = False
+        for i in range(m):
+            sg = 1.0
+            if abs(u[i]) >= u_max and u[i] * w[i] > 0.0:
+                sg = 0.0
+            aw = abs(w[i])
+            if aw > du_max:
+                sg = min(sg, du_max / aw)
+            sig[i] = sg
+            du[i] = sg * w[i]
+            if sg != 1.0:
+                limited = True
+        if variant == 1 and limited:
+            dw = np.empty(m)
+            for i in range(m):
+                dw[i] = du[i] - w[i]
+            if m == 1:
+                r[0] = r_d[0] + dw[0] / Mt[0, 0]
+            else:
+                corr = np.empty(m)
+                _solve_small(Mt, dw, corr)
+                for i in range(m):
+                    r[i] = r_d[i] + corr[i]
+    dxc[:n] = dxr1
+    for i in range(m):
+        acc = 0.0
+        for j in range(m):
+            acc += c[oTi + i * m + j] * (r[j] - xr2[j])
+        dxc[o2 + i] = acc
+        dxc[ou + i] = du[i]
+    G3p = np.empty(n)
+    _mv(c, oG3, n, n, p, G3p)
+    for i in range(m):
+        mp2 = -p[n - m + i]
+        for j in range(q):
+            dxc[o1 + i * q + j] = mp2 * G1phi1[j]
+        for j in range(m):
+            dxc[oR + i * m + j] = mp2 * Grxr2[j]
+        for j in range(n):
+            dxc[oT3 + i * n + j] = eu[i] * G3p[j]
+    out[:n] = e
+    for i in range(m):
+        out[n + i] = eu[i]
+        out[n + m + i] = ud[i]
+        out[n + 2 * m + i] = r[i]
+        out[n + 3 * m + i] = w[i]
+        out[n + 4 * m + i] = du[i]
+        out[n + 5 * m + i] = sig[i]
+
+
+_SIGNATURE = (
+    "void(f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[::1], f8[::1], i8[::1], f8, f8, "
+    "f8[::1], f8[::1])"
+)
+
+
+@export("compensator_rates", _SIGNATURE)
+@kernel
+def compensator_rates(xc, x, F, J, r_d, c, dims, u_max, du_max, dxc, out):  # pragma: no cover
+    """Entry point of :func:`compensator_core` (callable from Python, AOT-exported)."""
+    compensator_core(xc, x, F, J, r_d, c, dims, u_max, du_max, dxc, out)
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) once: a 1-input, 2-state compensator."""
+    n, m, s = 2, 1, 1
+    q = s + m + n
+    size = n * n + (m + n) * n + n * (n + m) + m * m + q * q + m * m + (s + m) ** 2 + n * n
+    c = np.ones(size + 2 * m * m)
+    dims = np.array([n, m, s, 1, 1], dtype=np.int64)
+    nx = n + 2 * m + m * q + m * m + n * (s + m) + m * n
+    compensator_rates(
+        np.zeros(nx), np.zeros(n), np.zeros(s), np.zeros((s, n)), np.zeros(m), c, dims,
+        1.0, 1.0, np.zeros(nx), np.zeros(n + 6 * m),
+    )  # fmt: skip
+
+
+__all__ = ["VARIANT_CODES", "compensator_core", "compensator_rates", "pack_constants", "warm_up"]
