@@ -31,10 +31,13 @@ from refswarm.agents.control.compensator import (
     CompensatorDesign,
     CompensatorInitial,
     CompensatorLimits,
+    ThetaRSingular,
 )
-from refswarm.agents.control.design import ReferenceModel, desired_reference_input
+from refswarm.agents.control.compensator_kernel import pack_constants
+from refswarm.agents.control.design import ExactInversion, ReferenceModel, desired_reference_input
+from refswarm.agents.control.observers.double_integrator import pack_observer
 from refswarm.agents.control.position import PositionLoopGains
-from refswarm.agents.control.saturation import rk4_overshoot_bound
+from refswarm.agents.pointmass_tick import STATUS_SINGULAR, pointmass_tick
 from refswarm.agents.position_sensing import SENSING_DEFAULTS, PositionSensor, velocity_observer
 from refswarm.agents.quadrotor_flight import FlyableQuadrotor, PwmLimits, flyable_configuration
 from refswarm.agents.quadrotor_flight import Setpoint as FlightSetpoint
@@ -249,6 +252,7 @@ class PointMassMover:
         self._u = slice(self.n + sl["u"].start, self.n + sl["u"].stop)
         self.clamp_max = 0.0  # the largest move of the post-step amplitude clamp, N
         self._reanchor()
+        self._pack()
 
     def position(self) -> np.ndarray:
         return self.z[: self.dim]
@@ -286,69 +290,60 @@ class PointMassMover:
         s = self.z[self.n_ctrl + self.n_filt :]
         return s[self.dim : 2 * self.dim].copy()
 
-    def _rhs(self, t: float, z: np.ndarray, r_d: np.ndarray) -> np.ndarray:
-        if self.observer is not None:
-            return self._rhs_position_only(t, z, r_d)
-        n = self.n
-        x, xc = z[:n].copy(), z[n:]
-        x[: self.dim] -= self.anchor
-        out = np.empty_like(z)
-        out[:n] = self.plant.derivative(t, z[:n], self.ctrl.output(xc))
-        out[n:] = self.ctrl.derivative(t, xc, x, r_d)
-        return out
-
-    def _rhs_position_only(self, t: float, z: np.ndarray, r_d: np.ndarray) -> np.ndarray:
-        n, d, nc, nf = self.n, self.dim, self.n_ctrl, self.n_filt
-        xc = z[n:nc]
-        y = self.y
-        out = np.empty_like(z)
-        if nf:
-            out[nc : nc + nf] = self.sensor.filter.derivative(z[nc : nc + nf], y)
-            y = z[nc : nc + d]
-        s = z[nc + nf :]
-        ds, _ = self.observer.evaluate(t, s, y)
-        out[nc + nf :] = ds
-        x = np.concatenate([self.y - self.anchor, s[d : 2 * d]])
-        out[:n] = self.plant.derivative(t, z[:n], self.ctrl.output(xc))
-        out[n:nc] = self.ctrl.derivative(t, xc, x, r_d)
-        return out
+    def _pack(self) -> None:
+        """Constants of the compiled tick (:mod:`refswarm.agents.pointmass_tick`)."""
+        d, n = self.dim, self.n
+        self._cc, self._dims = pack_constants(self.ctrl)
+        inv = ExactInversion(self.ref)
+        self._inv = np.ascontiguousarray(
+            np.concatenate([inv._ArT.ravel(), inv._BpT.ravel(), inv._TrT.ravel()])
+        )
+        po = self.observer is not None
+        self._oc = pack_observer(self.observer) if po else np.zeros(1)
+        nc = self.n_ctrl if po else self.z.size
+        nf = self.n_filt if po else 0
+        self._lay = np.array([d, nc, nf, int(po), self.substeps], dtype=np.int64)
+        f = self.sensor.filter if po else None
+        p = self.plant
+        self._fp = np.array(
+            [0.0, self.anchor_radius, self.limits.u_max, self.limits.du_max, p.mass,
+             p.drag_linear, p.drag_quadratic, f.wn if f else 0.0, f.zeta if f else 0.0,
+             self.ctrl.singular_tol],
+        )  # fmt: skip
+        self._sp = np.empty((4, d))
+        self._u_own = np.empty(d)
+        self._no_y = np.zeros(d)
+        del n
 
     def step(self, sp: Setpoint, dt_ref: float, end: Setpoint | None = None) -> None:
-        """Advance one tick tracking ``sp`` (the setpoint at the start of the tick, held)."""
-        if self.observer is not None:  # one (quantised, noisy) position sample per tick
+        """Advance one tick tracking ``sp`` (the setpoint at the start of the tick, held).
+
+        The tick is the compiled :func:`refswarm.agents.pointmass_tick.pointmass_tick`; a
+        position-only vehicle first takes one (quantised, noisy) position sample.
+        """
+        if self.observer is not None:
             self.y = self.sensor.measure(self.z[: self.dim])
-        if np.max(np.abs(self._sensed_position() - self.anchor)) > self.anchor_radius:
-            self._reanchor()
-        xd = np.concatenate([sp.p - self.anchor, sp.v])
-        dxd = np.concatenate([sp.v, sp.a])
-        ddxd = np.concatenate([sp.a, sp.j])
-        _, r_d = desired_reference_input(self.ref, xd, dxd, ddxd)
-        h = dt_ref / self.substeps
-        lim = self.limits
-        for _ in range(self.substeps):
-            u_before = self.control().copy()
-            z = self.z
-            k1 = self._rhs(0.0, z, r_d)
-            k2 = self._rhs(0.0, z + 0.5 * h * k1, r_d)
-            k3 = self._rhs(0.0, z + 0.5 * h * k2, r_d)
-            k4 = self._rhs(0.0, z + h * k3, r_d)
-            z = z + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            u_own = z[self._u].copy()  # the compensator's own command, before the clamp
-            self.ctrl.post_step(
-                z[self.n : self.n_ctrl] if self.observer is not None else z[self.n :]
-            )
-            if not np.all(np.isfinite(z)):
-                raise FloatingPointError("point-mass closed loop diverged")
-            self.z = z
-            # Observed on the command before the clamp: RK4 over sigma* may overshoot u_max by
-            # at most h du_max / 2 (rk4_overshoot_bound); more, or a step beyond the rate box,
-            # is a violation of Theorem 2.4.1's limits.
-            move = float(np.max(np.abs(u_own - z[self._u])))
-            self.clamp_max = max(self.clamp_max, move)
-            if move > rk4_overshoot_bound(h, lim.du_max) * (1 + 1e-9) + 1e-12 or np.any(
-                np.abs(u_own - u_before) > lim.du_max * h * (1 + 1e-9) + 1e-12
-            ):
-                self.saturation_violations += 1
+        buf = self._sp
+        buf[0], buf[1], buf[2], buf[3] = sp.p, sp.v, sp.a, sp.j
+        self._fp[0] = dt_ref / self.substeps
+        z, anchor = self.z.copy(), self.anchor.copy()
+        stats = np.array(
+            [self.saturation_violations, self.clamp_max, self.reanchors, 0.0], dtype=float
+        )
+        y = self._no_y if self.observer is None else np.ascontiguousarray(self.y, dtype=float)
+        pointmass_tick(
+            z, anchor, y, buf, self._cc, self._dims, self._oc, self._inv, self._lay,
+            self._fp, stats, self._u_own,
+        )  # fmt: skip
+        self.saturation_violations = int(stats[0])
+        self.clamp_max = float(stats[1])
+        self.reanchors = int(stats[2])
+        self.anchor = anchor
+        if stats[3] == STATUS_SINGULAR:
+            raise ThetaRSingular(f"Theta_r is singular after a point-mass step ({z.tolist()})")
+        if stats[3] != 0.0:
+            raise FloatingPointError("point-mass closed loop diverged")
+        self.z = z
 
 
 @register_kind("pointmass")

@@ -31,6 +31,13 @@ from pathlib import Path
 AOT_ENV = "REFSWARM_KERNELS"
 #: Modules that hold kernels (imported by :func:`ensure_aot` to collect the exports).
 KERNEL_MODULES = ("refswarm.dynamics.team_reference",)
+# --- vehicle-kind kernels (issue 12, branch j12a): compensator, observer, point-mass tick ---
+KERNEL_MODULES += (
+    "refswarm.agents.control.compensator_kernel",
+    "refswarm.agents.control.observers.double_integrator",
+    "refswarm.agents.pointmass_tick",
+)
+# --- end of the vehicle-kind kernels ---
 _EXPORTS: dict[str, tuple[str, Callable]] = {}
 _AOT = None
 

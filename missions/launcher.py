@@ -175,6 +175,38 @@ def prepare_kernels(env: dict, out=sys.stderr) -> str:
     return "jit"
 
 
+def prepare_designs(mission, dim: int, env: dict) -> int:
+    """Solve every vehicle kind's LQR/CARE design (2.7) once, here, into the design cache the
+    vehicles read (``REFSWARM_DESIGNS``, :func:`refswarm.agents.control.design.lqr_gain`), so
+    that no vehicle process imports python-control and every vehicle gets the same bits.
+    Builds one mover per distinct (kind, options); returns how many."""
+    from refswarm.agents.control.design import DESIGNS_ENV
+    from refswarm.agents.vehicle_kinds import make_mover
+    from refswarm.dynamics.compiled import default_dir
+
+    directory = env.get(DESIGNS_ENV) or str(default_dir().parent / "designs")
+    env[DESIGNS_ENV] = directory
+    seen: set[tuple[str, str]] = set()
+    before = os.environ.get(DESIGNS_ENV)
+    os.environ[DESIGNS_ENV] = directory
+    try:
+        for v in mission.team.vehicles:
+            kind = v.kind or mission.team.kind
+            options = dict(mission.team.options)
+            options.update(v.options or {})
+            key = (kind, repr(sorted(options.items())))
+            if kind == "ideal" or key in seen:
+                continue
+            seen.add(key)
+            make_mover(kind, dim, np.zeros(dim), np.zeros(dim), options)
+    finally:
+        if before is None:
+            os.environ.pop(DESIGNS_ENV, None)
+        else:
+            os.environ[DESIGNS_ENV] = before
+    return len(seen)
+
+
 def batch_ticks(links, ids, dt: float, realtime: bool) -> int:
     """Longest batch such that nothing sent inside it is due inside it."""
     d_min = None
@@ -505,6 +537,7 @@ def run_processes(
             env.pop(AUTH_ENV, None)
         env.setdefault("OPENBLAS_NUM_THREADS", "1")
         figures["kernels"] = prepare_kernels(env)
+        figures["designs"] = prepare_designs(mission, d, env)
         t_spawn = time.monotonic()
         log_dir = opts.log_dir
         if log_dir is not None:
@@ -902,6 +935,7 @@ __all__ = [
     "LaunchOptions",
     "batch_ticks",
     "mark_uncollected",
+    "prepare_designs",
     "prepare_kernels",
     "run_processes",
     "start_timeout",
