@@ -8,8 +8,9 @@ Run from the repository root (``--quick`` skips the 64-vehicle and the 256-teamm
 1. One replica RK4 step (dt_ref 0.01 s) for 4/16/64/256 teammates: the numpy form (the test
    oracle, ``tests/dynamics/team_reference_oracle.py``) and the compiled kernel, interleaved
    rounds, CPU seconds per step (``time.process_time``), largest state difference.
-2. Vehicle-kind ticks (point mass full state and position-only, flyable quadrotor at 5 ms,
-   ``auv``): CPU per tick (these paths are not compiled yet: one column).
+2. Vehicle-kind ticks: the point mass (full state and position-only) numpy step (the test
+   oracle, ``tests/agents/pointmass_oracle.py``) beside the compiled tick; the flyable
+   quadrotor at 5 ms and ``auv`` (not compiled: one column).
 3. Chapter 2 closed loop (Example 2.5.2, 20 s) fixed-step RK4 vs ``solve_ivp`` RK45, final-state
    error of each against a DOP853 reference at rtol = atol = 1e-12.
 4. Missions, lockstep: target-detection in-process and over Zenoh; 16/32/64 ``ideal`` and 32
@@ -94,23 +95,33 @@ def replica_rows(sizes) -> None:
 def kind_rows() -> None:
     from refswarm.agents.vehicle_kinds import Setpoint, make_mover
 
-    print("\n== 2. vehicle-kind ticks (CPU per tick; not compiled: one column)")
+    from tests.agents.pointmass_oracle import OraclePointMassMover
+
+    print("\n== 2. vehicle-kind ticks (CPU per tick; numpy path = the test oracle)")
+    print(f"  {'':36s} {'numpy':>10} {'compiled':>10} {'speed-up':>9} {'x real time':>12}")
     sp = Setpoint(np.zeros(2), np.array([1.0, 0.0]), np.zeros(2), np.zeros(2))
-    for label, kind, dim, opts, goal in (
-        ("pointmass, full state (10 ms)", "pointmass", 2, {}, 50),
-        ("pointmass, position only (10 ms)", "pointmass", 2, {"position_only": 1}, 50),
-        ("auv (10 ms)", "auv", 2, {"seed": 1}, None),
+    for label, opts in (
+        ("pointmass, full state (10 ms)", {}),
+        ("pointmass, position only (10 ms)", {"position_only": 1}),
     ):
-        mv = make_mover(kind, dim, np.zeros(dim), np.array([1.0, 0.0]), opts)
-        us = cpu_per_call(lambda: mv.step(sp, 0.01, sp)) * 1e6  # noqa: B023
-        g = f"(goal <= {goal} us)" if goal else ""
-        print(f"  {label:36s} {us:8.1f} us  one vehicle x{1e4 / us:6.0f} real time {g}")
+        old = OraclePointMassMover(2, np.zeros(2), np.array([1.0, 0.0]), dict(opts))
+        new = make_mover("pointmass", 2, np.zeros(2), np.array([1.0, 0.0]), opts)
+        o = cpu_per_call(lambda: old.step(sp, 0.01, sp)) * 1e6  # noqa: B023
+        c = cpu_per_call(lambda: new.step(sp, 0.01, sp)) * 1e6  # noqa: B023
+        print(
+            f"  {label:36s} {o:7.1f} us {c:7.1f} us {o / c:8.1f}x {1e4 / c:11.0f}x (goal <= 50 us)"
+        )
+    mv = make_mover("auv", 2, np.zeros(2), np.array([1.0, 0.0]), {"seed": 1})
+    us = cpu_per_call(lambda: mv.step(sp, 0.01, sp)) * 1e6
+    print(f"  {'auv (10 ms), not compiled':36s} {us:7.1f} us {'':10s} {'':9s} {1e4 / us:11.0f}x")
     from quadrotor_step import _vehicle, circle_setpoint
 
     q = _vehicle(0.005)
     fsp = circle_setpoint(0.0)
     us = cpu_per_call(lambda: q.step(fsp)) * 1e6
-    print(f"  {'flyable quadrotor step (5 ms)':36s} {us:8.1f} us  (goal <= 10 us)")
+    print(
+        f"  {'flyable quadrotor step (5 ms), numpy':36s} {us:7.1f} us  (goal <= 10 us; not compiled)"
+    )
 
 
 def ch2_rows() -> None:
