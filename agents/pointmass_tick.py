@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from refswarm.agents.control.compensator_kernel import compensator_core
+from refswarm.agents.control.compensator_kernel import compensator_core, theta_r_ok
 from refswarm.agents.control.observers.double_integrator import observer_rates
 from refswarm.dynamics.compiled import export, kernel
 from refswarm.dynamics.pointmass import V_SCALE
@@ -87,57 +87,6 @@ def _rhs(z, anchor, y, r_d, cc, dims, oc, lay, fp, out):  # pragma: no cover - c
     sig = np.empty(n + 6 * d)
     compensator_core(xc, x, F, J, r_d, cc, dims, u_max, du_max, dxc, sig)
     out[n:nc] = dxc
-
-
-@kernel
-def _theta_r_ok(T, tol):  # pragma: no cover - compiled
-    """``sigma_min(T) >= tol sigma_max(T)`` and finite, by cyclic Jacobi on ``T' T``."""
-    m = T.shape[0]
-    for i in range(m):
-        for j in range(m):
-            if not math.isfinite(T[i, j]):
-                return False
-    if m == 1:
-        return abs(T[0, 0]) > 1e-300
-    G = np.zeros((m, m))
-    for i in range(m):
-        for j in range(m):
-            acc = 0.0
-            for k in range(m):
-                acc += T[k, i] * T[k, j]
-            G[i, j] = acc
-    for _sweep in range(60):
-        off = 0.0
-        for p in range(m):
-            for q in range(p + 1, m):
-                off += G[p, q] * G[p, q]
-        if off == 0.0:
-            break
-        for p in range(m):
-            for q in range(p + 1, m):
-                if G[p, q] == 0.0:
-                    continue
-                theta = (G[q, q] - G[p, p]) / (2.0 * G[p, q])
-                t = (1.0 if theta >= 0.0 else -1.0) / (abs(theta) + math.sqrt(theta * theta + 1.0))
-                c = 1.0 / math.sqrt(t * t + 1.0)
-                s = t * c
-                for k in range(m):
-                    gkp = G[k, p]
-                    gkq = G[k, q]
-                    G[k, p] = c * gkp - s * gkq
-                    G[k, q] = s * gkp + c * gkq
-                for k in range(m):
-                    gpk = G[p, k]
-                    gqk = G[q, k]
-                    G[p, k] = c * gpk - s * gqk
-                    G[q, k] = s * gpk + c * gqk
-    lo = math.inf
-    hi = 0.0
-    for i in range(m):
-        ev = max(G[i, i], 0.0)
-        lo = min(lo, ev)
-        hi = max(hi, ev)
-    return math.sqrt(lo) >= tol * math.sqrt(hi)
 
 
 _SIGNATURE = (
@@ -256,7 +205,7 @@ def pointmass_tick(z, anchor, y, sp, cc, dims, oc, inv, lay, fp, stats, u_out): 
         for i in range(d):
             for j in range(d):
                 T[i, j] = zn[oR + i * d + j]
-        if not _theta_r_ok(T, tol):
+        if not theta_r_ok(T, tol):
             stats[3] = 1.0
             return
         if not finite:

@@ -126,20 +126,32 @@ def kind_rows() -> None:
 
 def ch2_rows() -> None:
     import ch2_closed_loop as C
+    from refswarm.agents.closed_loop_kernel import run_spacecraft
+    from refswarm.missions.reproduce.ch2_setups import spacecraft
+
+    def cpu(fn):
+        t0 = time.process_time()
+        out = fn()
+        return time.process_time() - t0, out
 
     print("\n== 3. Chapter 2 closed loop (Example 2.5.2, 20 s): fixed-step RK4 vs solve_ivp")
+    print("   (CPU seconds; final-state error = max |z(20) - DOP853 rtol=atol=1e-12|, x / all z)")
     ref, _ = C.run_solve_ivp("DOP853", 1e-12, 1e-12)
-    t_ivp, (x_ivp, nfev) = C.timed(lambda: C.run_solve_ivp(), 1)
-    e_ivp = float(np.max(np.abs(x_ivp[: ref.size] - ref)))
-    print(
-        f"  solve_ivp RK45 rtol 1e-6: {t_ivp:6.2f} s  final-state error {e_ivp:.1e}  ({nfev} rhs)"
-    )
-    for h in (5e-3, 2e-3):
-        t_rk, x_rk = C.timed(lambda: C.run_refswarm(h), 1)  # noqa: B023
-        e_rk = float(np.max(np.abs(x_rk[: ref.size] - ref)))
+    run_spacecraft(spacecraft(True), 5e-3)  # compile or load the kernel outside the timing
+    t_ivp, (z_ivp, nfev) = cpu(lambda: C.run_solve_ivp())
+
+    def err(z):
+        return f"{np.max(np.abs(z[:3] - ref[:3])):.1e} / {np.max(np.abs(z - ref)):.1e}"
+
+    print(f"  solve_ivp RK45 rtol 1e-6:      {t_ivp:6.3f} s  error {err(z_ivp)}  ({nfev} rhs)")
+    for h in (5e-3, 2e-3, 1e-3):
+        t_rk, z_rk = cpu(lambda: C.run_refswarm(h))  # noqa: B023
+        t_c, z_c = cpu(lambda: run_spacecraft(spacecraft(True), h))  # noqa: B023
         print(
-            f"  refswarm RK4 h = {h * 1e3:.0f} ms:    {t_rk:6.2f} s  final-state error {e_rk:.1e}"
-            f"  -> {t_ivp / t_rk:5.2f}x the speed of solve_ivp (goal >= 10x at equal error)"
+            f"  RK4 h = {h * 1e3:.0f} ms numpy loop:      {t_rk:6.3f} s  error {err(z_rk)}"
+            f"  -> {t_ivp / t_rk:5.2f}x solve_ivp\n"
+            f"  RK4 h = {h * 1e3:.0f} ms compiled loop:   {t_c:6.3f} s  error {err(z_c)}"
+            f"  -> {t_ivp / t_c:5.2f}x solve_ivp (goal >= 10x at equal or better error)"
         )
 
 

@@ -36,6 +36,7 @@ KERNEL_MODULES += (
     "refswarm.agents.control.compensator_kernel",
     "refswarm.agents.control.observers.double_integrator",
     "refswarm.agents.pointmass_tick",
+    "refswarm.agents.closed_loop_kernel",
 )
 # --- end of the vehicle-kind kernels ---
 _EXPORTS: dict[str, tuple[str, Callable]] = {}

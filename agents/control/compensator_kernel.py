@@ -22,6 +22,8 @@ Lambda is I]``.  Outputs ``out = [e (n), e_u, u_d, r, du_star, du, sigma (m each
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from refswarm.dynamics.compiled import export, kernel
 
@@ -307,6 +309,58 @@ def compensator_core(xc, x, F, J, r_d, c, dims, u_max, du_max, dxc, out):  # pra
         out[n + 5 * m + i] = sig[i]
 
 
+@kernel
+def theta_r_ok(T, tol):  # pragma: no cover - compiled
+    """The Theta_r check of §3.5 (flag F21): finite and ``sigma_min(T) >= tol sigma_max(T)``
+    (``|T| > 1e-300`` for m = 1), the singular values by cyclic Jacobi on ``T' T``."""
+    m = T.shape[0]
+    for i in range(m):
+        for j in range(m):
+            if not math.isfinite(T[i, j]):
+                return False
+    if m == 1:
+        return abs(T[0, 0]) > 1e-300
+    G = np.zeros((m, m))
+    for i in range(m):
+        for j in range(m):
+            acc = 0.0
+            for k in range(m):
+                acc += T[k, i] * T[k, j]
+            G[i, j] = acc
+    for _sweep in range(60):
+        off = 0.0
+        for p in range(m):
+            for q in range(p + 1, m):
+                off += G[p, q] * G[p, q]
+        if off == 0.0:
+            break
+        for p in range(m):
+            for q in range(p + 1, m):
+                if G[p, q] == 0.0:
+                    continue
+                theta = (G[q, q] - G[p, p]) / (2.0 * G[p, q])
+                t = (1.0 if theta >= 0.0 else -1.0) / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(m):
+                    gkp = G[k, p]
+                    gkq = G[k, q]
+                    G[k, p] = c * gkp - s * gkq
+                    G[k, q] = s * gkp + c * gkq
+                for k in range(m):
+                    gpk = G[p, k]
+                    gqk = G[q, k]
+                    G[p, k] = c * gpk - s * gqk
+                    G[q, k] = s * gpk + c * gqk
+    lo = math.inf
+    hi = 0.0
+    for i in range(m):
+        ev = max(G[i, i], 0.0)
+        lo = min(lo, ev)
+        hi = max(hi, ev)
+    return math.sqrt(lo) >= tol * math.sqrt(hi)
+
+
 _SIGNATURE = (
     "void(f8[::1], f8[::1], f8[::1], f8[:, ::1], f8[::1], f8[::1], i8[::1], f8, f8, "
     "f8[::1], f8[::1])"
@@ -334,4 +388,7 @@ def warm_up() -> None:
     )  # fmt: skip
 
 
-__all__ = ["VARIANT_CODES", "compensator_core", "compensator_rates", "pack_constants", "warm_up"]
+__all__ = [
+    "VARIANT_CODES", "compensator_core", "compensator_rates", "pack_constants", "theta_r_ok",
+    "warm_up",
+]  # fmt: skip
