@@ -180,7 +180,7 @@ def prepare_designs(mission, dim: int, env: dict) -> int:
     vehicles read (``REFSWARM_DESIGNS``, :func:`refswarm.agents.control.design.lqr_gain`), so
     that no vehicle process imports python-control and every vehicle gets the same bits.
     Builds one mover per distinct (kind, options); returns how many."""
-    from refswarm.agents.control.design import DESIGNS_ENV
+    from refswarm.agents.control.design_cache import DESIGNS_ENV
     from refswarm.agents.vehicle_kinds import make_mover
     from refswarm.dynamics.compiled import default_dir
 

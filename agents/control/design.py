@@ -7,12 +7,10 @@ through python-control and returns ``P`` and ``K = -R2^{-1} B_r^T P`` (2.6).
 
 from __future__ import annotations
 
-import hashlib
-import os
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
+from refswarm.agents.control.design_cache import cached
 
 
 class DesignError(ValueError):
@@ -49,62 +47,22 @@ def require_hurwitz(mat: np.ndarray, name: str) -> None:
         raise DesignError(f"{name} must be Hurwitz; eigenvalues {np.round(eig, 6).tolist()}")
 
 
-#: Environment variable naming a directory of solved designs (:func:`lqr_gain` reads and fills it).
-DESIGNS_ENV = "REFSWARM_DESIGNS"
-
-
-def _design_key(*arrays: np.ndarray) -> str:
-    """Digest of the design inputs and of the solver's versions (a cached solution's name)."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    h = hashlib.sha256()
-    for a in arrays:
-        a = np.ascontiguousarray(a, dtype=float)
-        h.update(repr(a.shape).encode())
-        h.update(a.tobytes())
-    for pkg in ("control", "scipy", "numpy"):
-        try:
-            h.update(f"{pkg} {version(pkg)};".encode())
-        except PackageNotFoundError:
-            h.update(f"{pkg} none;".encode())
-    return h.hexdigest()[:24]
-
-
-def _solve_care(Ar, Br, R1, R2):
+def _solve_care(Ar, Br, R1, R2) -> dict[str, np.ndarray]:
     import control  # imported here: python-control pulls in matplotlib (about 1.5 s, 100 MB)
 
     P, _, G = control.care(Ar, Br, R1, R2)
-    P = 0.5 * (P + P.T)
-    return np.asarray(P), -np.asarray(G)
+    return {"P": np.asarray(0.5 * (P + P.T)), "K": -np.asarray(G)}
 
 
 def lqr_gain(Ar: np.ndarray, Br: np.ndarray, R1: np.ndarray, R2: np.ndarray):
     """Stabilising CARE solution ``P`` of (2.7) and ``K = -R2^{-1} Br^T P`` of (2.6).
 
-    Uses ``control.care`` (python-control), which agrees with SciPy's solver.  When
-    ``REFSWARM_DESIGNS`` names a directory, the solution is read from it if a process solved
-    the same design before (same inputs, same solver versions), else solved and stored there:
-    the launcher solves every vehicle's design once, so the vehicle processes never import
-    python-control (or matplotlib) and every vehicle receives the same bits.
+    Uses ``control.care`` (python-control), which agrees with SciPy's solver; through the
+    design directory of :mod:`refswarm.agents.control.design_cache` when ``REFSWARM_DESIGNS``
+    is set (the launcher's vehicles: solved once, no python-control in a vehicle process).
     """
-    directory = os.environ.get(DESIGNS_ENV)
-    if not directory:
-        return _solve_care(Ar, Br, R1, R2)
-    path = Path(directory) / f"care-{_design_key(Ar, Br, R1, R2)}.npz"
-    try:
-        with np.load(path) as f:
-            return f["P"].copy(), f["K"].copy()
-    except (OSError, KeyError, ValueError):
-        pass
-    P, K = _solve_care(Ar, Br, R1, R2)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
-        np.savez(tmp, P=P, K=K)
-        os.replace(tmp, path)  # atomic: a reader sees all or nothing
-    except OSError:
-        pass  # an unwritable cache only costs the next process the solve
-    return P, K
+    out = cached("care", (Ar, Br, R1, R2), lambda: _solve_care(Ar, Br, R1, R2))
+    return out["P"], out["K"]
 
 
 def care_residual(Ar, Br, R1, R2, P) -> float:

@@ -68,7 +68,7 @@ def test_vehicle_process_of_every_kind_is_lean_and_agrees_with_the_jit(tmp_path,
     assert built is not None
     path = _mission(tmp_path, name)
     env = dict(os.environ, **{AOT_ENV: str(built)})
-    env["REFSWARM_DESIGNS"] = str(tmp_path / "designs")
+    env["REFSWARM_DESIGNS"] = str(tmp_path / "designs")  # fresh: solved by prepare_designs
     m, lines, _ = load(path)
     prepare_designs(m, 2, env)  # what the launcher does before it starts the vehicles
     code = (
@@ -78,7 +78,7 @@ traj = run({str(path)!r})
 from refswarm.dynamics.compiled import aot_active
 from refswarm.missions.vehicle_process import HEAVY_MODULES
 rss = [ln for ln in open("/proc/self/status") if ln.startswith("VmRSS")][0].split()[1]
-print(json.dumps(dict(aot=aot_active(), heavy=[x for x in HEAVY_MODULES if x in sys.modules],
+print(json.dumps(dict(aot=aot_active(), heavy=[x for x in HEAVY_MODULES + ("scipy",) if x in sys.modules],
                       rss_mb=int(rss) / 1024, traj=traj.tolist())))
 """
     )
@@ -88,7 +88,8 @@ print(json.dumps(dict(aot=aot_active(), heavy=[x for x in HEAVY_MODULES if x in 
     assert out.returncode == 0, out.stderr
     res = json.loads(out.stdout.strip().splitlines()[-1])
     assert res["aot"] is True
-    assert res["heavy"] == [], res["heavy"]
+    assert res["heavy"] == [], res["heavy"]  # nor SciPy: the designs come from the launcher
+    assert res["rss_mb"] < 60.0
     assert set(HEAVY_MODULES) >= {"control", "matplotlib", "numba", "llvmlite"}
     # the same mover here (JIT kernels, design solved in this process) gives the same bits
     ns: dict = {}

@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from refswarm.agents.control.design_cache import cached
 
 
 class RiccatiError(ValueError):
@@ -77,8 +78,15 @@ def riccati_like(A, S, Q, *, tol: float = 1e-8) -> RiccatiRoots:
     # a defective double eigenvalue at 0 is only resolved to ~sqrt(machine eps), hence 1e-6
     if np.min(np.abs(eig.real)) < 1e-6 * max(1.0, np.max(np.abs(eig))):
         raise RiccatiError("Hamiltonian has an eigenvalue on the imaginary axis, (7.17) fails")
-    p_min = _subspace_solution(H, n, "lhp")
-    p_max = _subspace_solution(H, n, "rhp")
+    roots = cached(
+        "riccati-like",
+        (H,),
+        lambda: {
+            "p_min": _subspace_solution(H, n, "lhp"),
+            "p_max": _subspace_solution(H, n, "rhp"),
+        },
+    )  # solved once per team when REFSWARM_DESIGNS is set (design_cache)
+    p_min, p_max = roots["p_min"], roots["p_max"]
     for P in (p_min, p_max):
         r = residual(A, S, Q, P)
         if r > tol * max(1.0, np.max(np.abs(P))):
