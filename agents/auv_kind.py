@@ -30,10 +30,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from refswarm.agents.auv_tick import auv_tick
 from refswarm.agents.control.marine_indirect import IndirectAdaptive, IndirectGains
 from refswarm.agents.marine_loop import MarineLoop
 from refswarm.agents.vehicle_kinds import Setpoint, _take, register_kind
-from refswarm.dynamics.integrate import rk4_step
+from refswarm.dynamics.integrate import SimulationDiverged
 from refswarm.dynamics.marine import MarineVehicle, perturbed, squid2
 
 AUV_DEFAULTS = dict(
@@ -127,6 +128,7 @@ class AuvMover:
         # steps in which the law's own command left |tau_i| <= tau_max (1 + TAU_TOL)
         self.saturation_violations = 0
         self.tau_excess_max = 0.0  # the largest relative excess seen (round-off: < 0 or ~1e-16)
+        self._pack()
 
     def position(self) -> np.ndarray:
         x, y, psi = self.z[0:3]
@@ -149,8 +151,22 @@ class AuvMover:
         """``[x, y, psi, u, v, r]`` of the centre of gravity."""
         return self.z[0:6].copy()
 
+    def _pack(self) -> None:
+        """Constants of the compiled tick (:mod:`refswarm.agents.auv_tick`)."""
+        law = self._law.law
+        g = law.gains
+        if g.variant != "exact" or g.projection != "component":
+            raise ValueError("auv: the compiled tick runs the exact law with component projection")
+        self._lp = np.array(
+            [g.a, g.g1, g.g2, g.g_nu, g.gamma1, g.gamma2, g.omega0, g.zeta, *self._law.tau_max,
+             g.c_t, law._rho_i, law._rho_o],
+        )  # fmt: skip
+        veh = self.loop.vehicle
+        self._th = np.array([*veh._th1[0], *veh._th1[1], *veh._th1[2], *veh._th2], dtype=float)
+
     def step(self, sp: Setpoint, dt_ref: float, end: Setpoint | None = None) -> None:
-        """Advance one tick tracking ``sp`` (zero-order hold of p, v, a)."""
+        """Advance one tick tracking ``sp`` (zero-order hold of p, v, a): the compiled
+        :func:`refswarm.agents.auv_tick.auv_tick`."""
         self._held = (
             float(sp.p[0]),
             float(sp.p[1]),
@@ -159,18 +175,18 @@ class AuvMover:
             float(sp.a[0]),
             float(sp.a[1]),
         )
-        h = dt_ref / self.substeps
-        z = self.z
-        law = self._law
-        for _ in range(self.substeps):
-            law.excess = -1.0
-            z = rk4_step(self.loop.rhs, 0.0, z, h)
-            if not np.all(np.isfinite(z)):
-                raise FloatingPointError("auv closed loop diverged")
-            self.tau_excess_max = max(self.tau_excess_max, law.excess)
-            self.saturation_violations += law.excess > TAU_TOL
+        z = self.z.copy()
+        out = np.array([self.tau_excess_max, 0.0, 0.0, 0.0, self.saturation_violations, TAU_TOL])
+        auv_tick(z, np.array(self._held), self._lp, self._th, dt_ref / self.substeps,
+                 self.substeps, out)  # fmt: skip
+        self.tau_excess_max = float(out[0])
+        self.saturation_violations = int(out[4])
+        if out[3] == 1.0:
+            raise SimulationDiverged(0.0, "auv: singular tracking error or input map")
+        if out[3] != 0.0:
+            raise FloatingPointError("auv closed loop diverged")
         self.z = z
-        self._tau = None
+        self._tau = np.array([out[1], out[2]])
 
 
 @register_kind("auv")

@@ -16,7 +16,9 @@ The RK4 combination is written as the numpy form wrote it (``z + (h/2) k1``,
 (``tests/agents/pointmass_oracle.py``).
 
 Layout ``lay = [dim, n_ctrl (end of x_c in z), n_filt, position_only, substeps]``; ``fp = [h,
-anchor_radius, u_max, du_max, mass, c1, c2, filter wn, filter zeta, singular_tol]``;
+anchor_radius, u_max, du_max, mass, c1, c2, filter wn, filter zeta, singular_tol, u_max of
+sigma*]`` (the last equals ``u_max``: it is the bound the compensator imposes, the third the
+one the post-step projection imposes; a fault test breaks the first alone);
 ``inv = [A_r' (n x n), (B_r^+)' (n x d), T_r' (d x d)]``; ``stats = [violations, clamp_max,
 reanchors, status]`` (status 0 ok, 1 Theta_r singular, 2 diverged), updated in place.
 """
@@ -41,7 +43,7 @@ def _rhs(z, anchor, y, r_d, cc, dims, oc, lay, fp, out):  # pragma: no cover - c
     nc = lay[1]
     nf = lay[2]
     po = lay[3]
-    u_max, du_max, mass, c1, c2 = fp[2], fp[3], fp[4], fp[5], fp[6]
+    u_max, du_max, mass, c1, c2 = fp[10], fp[3], fp[4], fp[5], fp[6]
     # controller's view of the state
     x = np.empty(n)
     if po == 0:

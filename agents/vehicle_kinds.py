@@ -308,7 +308,7 @@ class PointMassMover:
         self._fp = np.array(
             [0.0, self.anchor_radius, self.limits.u_max, self.limits.du_max, p.mass,
              p.drag_linear, p.drag_quadratic, f.wn if f else 0.0, f.zeta if f else 0.0,
-             self.ctrl.singular_tol],
+             self.ctrl.singular_tol, self.limits.u_max],
         )  # fmt: skip
         self._sp = np.empty((4, d))
         self._u_own = np.empty(d)

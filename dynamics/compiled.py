@@ -37,6 +37,7 @@ KERNEL_MODULES += (
     "refswarm.agents.control.observers.double_integrator",
     "refswarm.agents.pointmass_tick",
     "refswarm.agents.closed_loop_kernel",
+    "refswarm.agents.auv_tick",
 )
 # --- end of the vehicle-kind kernels ---
 _EXPORTS: dict[str, tuple[str, Callable]] = {}

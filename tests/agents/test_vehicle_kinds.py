@@ -9,11 +9,11 @@ import dataclasses
 
 import numpy as np
 import pytest
-import refswarm.agents.control.compensator as compensator
 from refswarm.agents.control.saturation import rk4_overshoot_bound
 from refswarm.agents.vehicle_kinds import (
     VEHICLE_KINDS,
     IdealMover,
+    PointMassMover,
     Setpoint,
     make_mover,
     register_kind,
@@ -117,8 +117,13 @@ def test_pointmass_own_command_stays_in_the_box_up_to_the_rk4_overshoot_bound():
 
 def test_a_broken_amplitude_limit_is_counted_on_the_pointmass(monkeypatch):
     """sigma* enforcing 2 u_max instead of u_max: the clamp alone keeps u in the box."""
-    sigma = compensator.sigma_star
-    monkeypatch.setattr(compensator, "sigma_star", lambda u, w, a, b: sigma(u, w, 2.0 * a, b))
+    pack = PointMassMover._pack
+
+    def broken(self):  # the compiled tick's sigma* bound (fp[10]) doubled, the clamp's kept
+        pack(self)
+        self._fp[10] = 2.0 * self._fp[2]
+
+    monkeypatch.setattr(PointMassMover, "_pack", broken)
     mv, us = _saturated_pointmass()
     assert np.abs(us).max() <= 3.0  # the clamped output still looks fine...
     assert mv.saturation_violations > 100  # ...but the command is counted (measured 261 of 300)

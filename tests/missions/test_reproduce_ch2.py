@@ -70,8 +70,12 @@ def test_limits_hold_at_every_step_before_the_clamp_and_are_reached(case):
 
 def test_a_broken_amplitude_limit_is_counted_before_the_clamp(monkeypatch):
     """sigma* enforcing 2 u_max: the clamped u stays in the box, the command does not."""
-    sigma = compensator.sigma_star
-    monkeypatch.setattr(compensator, "sigma_star", lambda u, w, a, b: sigma(u, w, 2.0 * a, b))
+    rates = compensator.compensator_rates  # the compiled right-hand side, sigma* bound doubled
+
+    def broken(xc, x, F, J, r_d, c, dims, u_max, du_max, dxc, out):
+        rates(xc, x, F, J, r_d, c, dims, 2.0 * u_max, du_max, dxc, out)
+
+    monkeypatch.setattr(compensator, "compensator_rates", broken)
     run = simulate(replace(setups.lienard("D"), horizon=3.0))
     rep = run.limit_report()
     assert np.max(np.abs(run.u)) <= 0.6  # what the old test looked at
