@@ -235,4 +235,12 @@ def auv_tick(z, held, lp, th, h, substeps, out):  # pragma: no cover - compiled
         out[1], out[2] = math.nan, math.nan
 
 
-__all__ = ["auv_tick"]
+def warm_up() -> None:
+    """Compile (or load from the cache) once: one tick of a default vehicle."""
+    from refswarm.agents.vehicle_kinds import Setpoint, make_mover
+
+    sp = Setpoint(np.zeros(2), np.array([1.0, 0.0]), np.zeros(2), np.zeros(2))
+    make_mover("auv", 2, np.zeros(2), np.array([1.0, 0.0]), {}).step(sp, 0.01, sp)
+
+
+__all__ = ["auv_tick", "warm_up"]

@@ -220,4 +220,13 @@ def pointmass_tick(z, anchor, y, sp, cc, dims, oc, inv, lay, fp, stats, u_out): 
     _ = nc
 
 
-__all__ = ["STATUS_DIVERGED", "STATUS_OK", "STATUS_SINGULAR", "pointmass_tick"]
+def warm_up() -> None:
+    """Compile (or load from the cache) once: a full-state and a position-only tick."""
+    from refswarm.agents.vehicle_kinds import Setpoint, make_mover
+
+    sp = Setpoint(np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2))
+    for opts in ({}, {"position_only": 1, "position_filter_wn": 10.0}):
+        make_mover("pointmass", 2, np.zeros(2), np.zeros(2), opts).step(sp, 0.01, sp)
+
+
+__all__ = ["STATUS_DIVERGED", "STATUS_OK", "STATUS_SINGULAR", "pointmass_tick", "warm_up"]
