@@ -8,11 +8,12 @@ Run from the repository root (``--quick`` skips the 64-vehicle and the 256-teamm
 1. One replica RK4 step (dt_ref 0.01 s) for 4/16/64/256 teammates: the numpy form (the test
    oracle, ``tests/dynamics/team_reference_oracle.py``) and the compiled kernel, interleaved
    rounds, CPU seconds per step (``time.process_time``), largest state difference.
-2. Vehicle-kind ticks: the point mass (full state and position-only) numpy step (the test
-   oracle, ``tests/agents/pointmass_oracle.py``) beside the compiled tick; the flyable
-   quadrotor at 5 ms and ``auv`` (not compiled: one column).
-3. Chapter 2 closed loop (Example 2.5.2, 20 s) fixed-step RK4 vs ``solve_ivp`` RK45, final-state
-   error of each against a DOP853 reference at rtol = atol = 1e-12.
+2. Vehicle-kind ticks: the point mass (full state and position-only) and ``auv`` Python steps
+   (the test oracles, ``tests/agents/pointmass_oracle.py``, ``auv_oracle.py``) beside the
+   compiled ticks; the flyable quadrotor at 5 ms (not compiled: one column).
+3. Chapter 2 closed loop (Example 2.5.2, 20 s) fixed-step RK4, numpy loop and compiled loop,
+   vs ``solve_ivp`` RK45, CPU seconds and the final-state error of each against a DOP853
+   reference at rtol = atol = 1e-12.
 4. Missions, lockstep: target-detection in-process and over Zenoh; 16/32/64 ``ideal`` and 32
    ``pointmass`` vehicles over Zenoh (one process each): clock-loop real-time factor, time to
    get every vehicle ready, vehicles lost, and per process (each vehicle's footprint line):
@@ -106,14 +107,27 @@ def kind_rows() -> None:
     ):
         old = OraclePointMassMover(2, np.zeros(2), np.array([1.0, 0.0]), dict(opts))
         new = make_mover("pointmass", 2, np.zeros(2), np.array([1.0, 0.0]), opts)
+        new.step(sp, 0.01, sp)  # compile or load the kernel outside the timing
         o = cpu_per_call(lambda: old.step(sp, 0.01, sp)) * 1e6  # noqa: B023
         c = cpu_per_call(lambda: new.step(sp, 0.01, sp)) * 1e6  # noqa: B023
         print(
             f"  {label:36s} {o:7.1f} us {c:7.1f} us {o / c:8.1f}x {1e4 / c:11.0f}x (goal <= 50 us)"
         )
-    mv = make_mover("auv", 2, np.zeros(2), np.array([1.0, 0.0]), {"seed": 1})
-    us = cpu_per_call(lambda: mv.step(sp, 0.01, sp)) * 1e6
-    print(f"  {'auv (10 ms), not compiled':36s} {us:7.1f} us {'':10s} {'':9s} {1e4 / us:11.0f}x")
+    from tests.agents.auv_oracle import OracleAuvMover
+
+    old = OracleAuvMover(2, np.zeros(2), np.array([1.0, 0.0]), {"seed": 1})
+    new = make_mover("auv", 2, np.zeros(2), np.array([1.0, 0.0]), {"seed": 1})
+
+    def tick(mv):  # the runner records the applied tau every tick
+        mv.step(sp, 0.01, sp)
+        mv.control()
+
+    tick(new)  # compile or load the kernel outside the timing
+    o = cpu_per_call(lambda: tick(old)) * 1e6
+    c = cpu_per_call(lambda: tick(new)) * 1e6
+    print(
+        f"  {'auv (10 ms)':36s} {o:7.1f} us {c:7.1f} us {o / c:8.1f}x {1e4 / c:11.0f}x (goal >= 100x)"
+    )
     from quadrotor_step import _vehicle, circle_setpoint
 
     q = _vehicle(0.005)
