@@ -128,6 +128,7 @@ def kind_rows() -> None:
     print(
         f"  {'auv (10 ms)':36s} {o:7.1f} us {c:7.1f} us {o / c:8.1f}x {1e4 / c:11.0f}x (goal >= 100x)"
     )
+    auv_mission_row()
     from quadrotor_step import _vehicle, circle_setpoint
 
     q = _vehicle(0.005)
@@ -135,6 +136,32 @@ def kind_rows() -> None:
     us = cpu_per_call(lambda: q.step(fsp)) * 1e6
     print(
         f"  {'flyable quadrotor step (5 ms), numpy':36s} {us:7.1f} us  (goal <= 10 us; not compiled)"
+    )
+
+
+def auv_mission_row(duration_s: float = 10.0) -> None:
+    """The bundled auv-target-detection mission in one process: per-vehicle real-time factor
+    per CPU second, with the vehicles' Python step (the oracle) and with the compiled tick."""
+    from refswarm.missions.build import build
+    from refswarm.missions.loader import load
+    from refswarm.missions.runner import run
+
+    from tests.agents.auv_oracle import OracleAuvMover
+
+    path = LIBRARY / "auv-target-detection.yaml"
+    out = {}
+    for label in ("python", "compiled"):
+        m, lines, _ = load(path)
+        scn = build(m, lines, str(path), Overrides(duration_s=duration_s))
+        if label == "python":
+            for v in scn.vehicles:
+                v.mover.__class__ = OracleAuvMover
+        c0 = time.process_time()
+        run(scn)
+        out[label] = duration_s * len(scn.vehicles) / (time.process_time() - c0)
+    print(
+        f"  {'auv-target-detection, per vehicle':36s} x{out['python']:5.0f} (Python step) "
+        f"x{out['compiled']:5.0f} (compiled) real time per CPU second, in process (goal >= 100x)"
     )
 
 
