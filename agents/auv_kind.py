@@ -159,7 +159,7 @@ class AuvMover:
             raise ValueError("auv: the compiled tick runs the exact law with component projection")
         self._lp = np.array(
             [g.a, g.g1, g.g2, g.g_nu, g.gamma1, g.gamma2, g.omega0, g.zeta, *self._law.tau_max,
-             g.c_t, law._rho_i, law._rho_o],
+             g.c_t, law._rho_i, law._rho_o, 1.0],
         )  # fmt: skip
         veh = self.loop.vehicle
         self._th = np.array([*veh._th1[0], *veh._th1[1], *veh._th1[2], *veh._th2], dtype=float)

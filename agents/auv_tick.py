@@ -10,7 +10,9 @@ at the reshaped input (``_ObservedLaw``).  Only the "exact" variant with the "co
 projection (the kind's law) is compiled.  The Python forms stay the general implementation
 (reproductions of Chapters 5-6) and the test oracle of this kernel.
 
-``lp = [a, g1, g2, g_nu, gamma1, gamma2, omega0, zeta, tau1_max, tau2_max, c_t, rho_i, rho_o]``,
+``lp = [a, g1, g2, g_nu, gamma1, gamma2, omega0, zeta, tau1_max, tau2_max, c_t, rho_i, rho_o,
+reshape]`` (``reshape`` 1: recompute ``r_s`` by the exact inverse; 0: clip ``tau*`` only, the
+saturation-unaware baseline, which a fault test uses),
 ``th = [Theta1* (30), Theta2v* (3)]`` (the true plant), ``held`` the six floats of x_d,
 ``out = [excess_max, tau1, tau2, status, violations, tau_tol]``: the largest excess of the
 law's own command over ``tau_max`` (relative), the applied tau at the new state, the status (0
@@ -111,7 +113,7 @@ def _law(x, xr, rs0, rs1, xc, lp, res):  # pragma: no cover - compiled
         k21 = c * (sp * ai11 + cp * ai21)
         k22 = c * (sp * ai12 + cp * ai22)
         d1, d2 = s1 - ts1, s2 - ts2
-        if d1 != 0.0 or d2 != 0.0:
+        if (d1 != 0.0 or d2 != 0.0) and lp[13] != 0.0:
             rs1o = rs0 + (k11 * d1 + k12 * d2)
             rs2o = rs1 + (k21 * d1 + k22 * d2)
         tau1, tau2 = s1, s2

@@ -5,8 +5,7 @@ import math
 import numpy as np
 import pytest
 import refswarm.agents.auv_kind  # noqa: F401  (registers "auv")
-import refswarm.agents.control.marine_common as marine_common
-from refswarm.agents.auv_kind import TAU_TOL
+from refswarm.agents.auv_kind import TAU_TOL, AuvMover
 from refswarm.agents.vehicle_kinds import Setpoint, make_mover
 
 
@@ -70,7 +69,13 @@ def test_auv_own_command_stays_in_the_box_while_saturated():
 
 def test_a_clip_without_the_reshaped_reference_is_counted(monkeypatch):
     """Break the limit: clip tau* but leave r_s alone, so the law never produces the clip."""
-    monkeypatch.setattr(marine_common, "reshape_reference", lambda r_d, w, ws, M: np.array(r_d))
+    pack = AuvMover._pack
+
+    def broken(self):  # the compiled tick clips tau* without recomputing r_s (lp[13] = 0)
+        pack(self)
+        self._lp[13] = 0.0
+
+    monkeypatch.setattr(AuvMover, "_pack", broken)
     m, _, taus = _fly(SATURATED, t_final=5.0, offset=(0.0, 2.0))
     assert np.abs(taus).max(axis=0).tolist() == [5.0, 2.0]  # the applied tau looks fine...
     assert m.saturation_violations > 100  # ...the law's command does not (measured 478 of 500)
