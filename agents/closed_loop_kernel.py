@@ -16,12 +16,16 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from refswarm.agents.control.compensator_kernel import compensator_core, theta_r_ok
+from refswarm.agents.control.compensator_kernel import (
+    compensator_core,
+    theta_r_ok,
+    workspace_size,
+)
 from refswarm.dynamics.compiled import kernel
 
 
 @kernel
-def _rhs(z, r_d, Ib, Ib_inv, cc, dims, u_max, du_max, out):  # pragma: no cover - compiled
+def _rhs(z, r_d, Ib, Ib_inv, cc, dims, u_max, du_max, out, ws):  # pragma: no cover - compiled
     x = z[:3]
     xc = z[3:]
     F = np.empty(9)
@@ -40,7 +44,7 @@ def _rhs(z, r_d, Ib, Ib_inv, cc, dims, u_max, du_max, out):  # pragma: no cover 
     J[8, 0], J[8, 2] = x3, x1
     dxc = np.empty(xc.shape[0])
     sig = np.empty(3 + 18)
-    compensator_core(xc, x, F, J, r_d, cc, dims, u_max, du_max, dxc, sig)
+    compensator_core(xc, x, F, J, r_d, cc, dims, u_max, du_max, dxc, sig, ws)
     out[3:] = dxc
     # plant: Ib^-1 (u - x x (Ib x)), u the compensator's state
     n = 3
@@ -78,17 +82,18 @@ def spacecraft_loop(
     ou = 3 + 3 + 3
     oR = 3 + 3 + 6 + 3 * (9 + 3 + 3)
     T = np.empty((3, 3))
+    ws = np.empty(workspace_size(3, 3, 9))
     for k in range(n_steps):
-        _rhs(z, r_tab[2 * k], Ib, Ib_inv, cc, dims, u_max, du_max, k1)
+        _rhs(z, r_tab[2 * k], Ib, Ib_inv, cc, dims, u_max, du_max, k1, ws)
         for i in range(nz):
             zs[i] = z[i] + hh * k1[i]
-        _rhs(zs, r_tab[2 * k + 1], Ib, Ib_inv, cc, dims, u_max, du_max, k2)
+        _rhs(zs, r_tab[2 * k + 1], Ib, Ib_inv, cc, dims, u_max, du_max, k2, ws)
         for i in range(nz):
             zs[i] = z[i] + hh * k2[i]
-        _rhs(zs, r_tab[2 * k + 1], Ib, Ib_inv, cc, dims, u_max, du_max, k3)
+        _rhs(zs, r_tab[2 * k + 1], Ib, Ib_inv, cc, dims, u_max, du_max, k3, ws)
         for i in range(nz):
             zs[i] = z[i] + h * k3[i]
-        _rhs(zs, r_tab[2 * k + 2], Ib, Ib_inv, cc, dims, u_max, du_max, k4)
+        _rhs(zs, r_tab[2 * k + 2], Ib, Ib_inv, cc, dims, u_max, du_max, k4, ws)
         for i in range(nz):
             z[i] = z[i] + h6 * (((k1[i] + 2.0 * k2[i]) + 2.0 * k3[i]) + k4[i])
             if not math.isfinite(z[i]):

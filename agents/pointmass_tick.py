@@ -28,7 +28,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from refswarm.agents.control.compensator_kernel import compensator_core, theta_r_ok
+from refswarm.agents.control.compensator_kernel import (
+    compensator_core,
+    theta_r_ok,
+    workspace_size,
+)
 from refswarm.agents.control.observers.double_integrator import observer_rates
 from refswarm.dynamics.compiled import export, kernel
 from refswarm.dynamics.pointmass import V_SCALE
@@ -37,7 +41,7 @@ STATUS_OK, STATUS_SINGULAR, STATUS_DIVERGED = 0, 1, 2
 
 
 @kernel
-def _rhs(z, anchor, y, r_d, cc, dims, oc, lay, fp, out):  # pragma: no cover - compiled
+def _rhs(z, anchor, y, r_d, cc, dims, oc, lay, fp, out, ws):  # pragma: no cover - compiled
     d = lay[0]
     n = 2 * d
     nc = lay[1]
@@ -87,7 +91,7 @@ def _rhs(z, anchor, y, r_d, cc, dims, oc, lay, fp, out):  # pragma: no cover - c
     xc = z[n:nc]
     dxc = np.empty(nc - n)
     sig = np.empty(n + 6 * d)
-    compensator_core(xc, x, F, J, r_d, cc, dims, u_max, du_max, dxc, sig)
+    compensator_core(xc, x, F, J, r_d, cc, dims, u_max, du_max, dxc, sig, ws)
     out[n:nc] = dxc
 
 
@@ -178,17 +182,18 @@ def pointmass_tick(z, anchor, y, sp, cc, dims, oc, inv, lay, fp, stats, u_out): 
     rate_box = du_max * h * (1 + 1e-9) + 1e-12
     bound = 0.5 * h * du_max * (1 + 1e-9) + 1e-12
     T = np.empty((d, d))
+    ws = np.empty(workspace_size(n, d, 3 * d))
     for _ in range(substeps):
-        _rhs(z, anchor, y, r_d, cc, dims, oc, lay, fp, k1)
+        _rhs(z, anchor, y, r_d, cc, dims, oc, lay, fp, k1, ws)
         for i in range(nz):
             zs[i] = z[i] + hh * k1[i]
-        _rhs(zs, anchor, y, r_d, cc, dims, oc, lay, fp, k2)
+        _rhs(zs, anchor, y, r_d, cc, dims, oc, lay, fp, k2, ws)
         for i in range(nz):
             zs[i] = z[i] + hh * k2[i]
-        _rhs(zs, anchor, y, r_d, cc, dims, oc, lay, fp, k3)
+        _rhs(zs, anchor, y, r_d, cc, dims, oc, lay, fp, k3, ws)
         for i in range(nz):
             zs[i] = z[i] + h * k3[i]
-        _rhs(zs, anchor, y, r_d, cc, dims, oc, lay, fp, k4)
+        _rhs(zs, anchor, y, r_d, cc, dims, oc, lay, fp, k4, ws)
         finite = True
         for i in range(nz):
             zn[i] = z[i] + h6 * (((k1[i] + 2.0 * k2[i]) + 2.0 * k3[i]) + k4[i])

@@ -53,36 +53,45 @@ def pack_constants(ctrl) -> tuple[np.ndarray, np.ndarray]:
 
 
 @kernel
-def _solve_small(A, b, x):  # pragma: no cover - compiled
-    """``x = A^{-1} b`` for a small dense ``A`` (m x m): Gaussian elimination, partial pivoting."""
-    m = b.shape[0]
-    M = A.copy()
-    y = b.copy()
+def _solve_small(A, b, x, scratch, m):  # pragma: no cover - compiled
+    """``x = A^{-1} b`` for a small dense ``A`` (m x m, row-major flat): Gaussian elimination
+    with partial pivoting, in ``scratch`` (m * m + m floats)."""
+    M = scratch[: m * m]
+    y = scratch[m * m : m * m + m]
+    M[:] = A[: m * m]
+    y[:] = b
     for k in range(m):
         piv = k
-        best = abs(M[k, k])
+        best = abs(M[k * m + k])
         for i in range(k + 1, m):
-            if abs(M[i, k]) > best:
-                best = abs(M[i, k])
+            if abs(M[i * m + k]) > best:
+                best = abs(M[i * m + k])
                 piv = i
         if piv != k:
             for j in range(m):
-                t = M[k, j]
-                M[k, j] = M[piv, j]
-                M[piv, j] = t
+                t = M[k * m + j]
+                M[k * m + j] = M[piv * m + j]
+                M[piv * m + j] = t
             t = y[k]
             y[k] = y[piv]
             y[piv] = t
         for i in range(k + 1, m):
-            f = M[i, k] / M[k, k]
+            f = M[i * m + k] / M[k * m + k]
             for j in range(k, m):
-                M[i, j] -= f * M[k, j]
+                M[i * m + j] -= f * M[k * m + j]
             y[i] -= f * y[k]
     for i in range(m - 1, -1, -1):
         acc = y[i]
         for j in range(i + 1, m):
-            acc -= M[i, j] * x[j]
-        x[i] = acc / M[i, i]
+            acc -= M[i * m + j] * x[j]
+        x[i] = acc / M[i * m + i]
+
+
+@kernel
+def workspace_size(n, m, s):  # pragma: no cover - compiled
+    """Scratch floats :func:`compensator_core` needs (generous: every optional block)."""
+    q, k2 = s + m + n, s + m
+    return 8 * n + 20 * m + 2 * (m + n) + 2 * q + 2 * k2 + 2 * m * n + 3 * m * m + 16
 
 
 @kernel
@@ -96,10 +105,14 @@ def _mv(c, off, rows, cols, v, out):  # pragma: no cover - compiled
 
 
 @kernel
-def compensator_core(xc, x, F, J, r_d, c, dims, u_max, du_max, dxc, out):  # pragma: no cover
-    """``dxc`` and the algebraic outputs of §3.3 at ``(xc, x, r_d)``; see the module docstring."""
+def compensator_core(xc, x, F, J, r_d, c, dims, u_max, du_max, dxc, out, ws):  # pragma: no cover
+    """``dxc`` and the algebraic outputs of §3.3 at ``(xc, x, r_d)``; see the module docstring.
+
+    ``ws`` is scratch space of at least :func:`workspace_size` floats (no allocation per call).
+    """
     n, m, s, variant, lam_id = dims[0], dims[1], dims[2], dims[3], dims[4]
     q = s + m + n
+    pos = 0
     k2 = s + m
     # offsets of the constants
     oP = 0
@@ -121,35 +134,47 @@ def compensator_core(xc, x, F, J, r_d, c, dims, u_max, du_max, dxc, out):  # pra
     oT3 = oT2 + n * k2
     xr2 = xc[o2 : o2 + m]
     u = xc[ou : ou + m]
-    e = np.empty(n)
+    e = ws[pos : pos + n]
+    pos += n
     for i in range(n):
         e[i] = x[i] - xc[i]
-    p = np.empty(n)
+    p = ws[pos : pos + n]
+    pos += n
     _mv(c, oP, n, n, e, p)
-    Ne = np.empty(m + n)
+    Ne = ws[pos : pos + m + n]
+    pos += m + n
     _mv(c, oN, m + n, n, e, Ne)
-    phi1 = np.empty(q)
+    phi1 = ws[pos : pos + q]
+    pos += q
     phi1[:s] = F
     phi1[s:] = Ne
-    G1phi1 = np.empty(q)
+    G1phi1 = ws[pos : pos + q]
+    pos += q
     _mv(c, oG1, q, q, phi1, G1phi1)
-    Grxr2 = np.empty(m)
+    Grxr2 = ws[pos : pos + m]
+    pos += m
     _mv(c, oGr, m, m, xr2, Grxr2)
     a_r = 0.0
     for i in range(m):
         a_r += xr2[i] * Grxr2[i]
-    dxr1 = np.empty(n)
+    dxr1 = ws[pos : pos + n]
+    pos += n
     _mv(c, oAB, n, n + m, xc[: n + m], dxr1)
-    Tinv_xr2 = np.empty(m)
+    Tinv_xr2 = ws[pos : pos + m]
+    pos += m
     _mv(c, oTi, m, m, xr2, Tinv_xr2)
     pg = 0.0
     for j in range(q):
         pg += phi1[j] * G1phi1[j]
-    Ndxr1 = np.empty(m + n)
+    Ndxr1 = ws[pos : pos + m + n]
+    pos += m + n
     _mv(c, oN, m + n, n, dxr1, Ndxr1)
-    ud = np.empty(m)
-    h = np.empty((m, n))
-    inner = np.empty(m)
+    ud = ws[pos : pos + m]
+    pos += m
+    h = ws[pos : pos + m * n]
+    pos += m * n
+    inner = ws[pos : pos + m]
+    pos += m
     for i in range(m):
         a = 0.0
         for j in range(q):
@@ -164,7 +189,7 @@ def compensator_core(xc, x, F, J, r_d, c, dims, u_max, du_max, dxc, out):  # pra
                 acc += xc[o1 + i * q + k] * J[k, j]
             for k in range(m + n):
                 acc += xc[o1 + i * q + s + k] * c[oN + k * n + j]
-            h[i, j] = acc
+            h[i * n + j] = acc
         t12 = 0.0
         for k in range(m + n):
             t12 += xc[o1 + i * q + s + k] * Ndxr1[k]
@@ -173,9 +198,15 @@ def compensator_core(xc, x, F, J, r_d, c, dims, u_max, du_max, dxc, out):  # pra
             tr += xc[oR + i * m + k] * Tinv_xr2[k]
         inner[i] = (-(pg + a_r) * p[n - m + i] - t12) - tr
     if lam_id == 0:
-        ud0 = ud.copy()
-        h0 = h.copy()
-        in0 = inner.copy()
+        ud0 = ws[pos : pos + m]
+        pos += m
+        h0 = ws[pos : pos + m * n]
+        pos += m * n
+        in0 = ws[pos : pos + m]
+        pos += m
+        ud0[:] = ud
+        h0[:] = h
+        in0[:] = inner
         for i in range(m):
             a = 0.0
             b = 0.0
@@ -187,16 +218,19 @@ def compensator_core(xc, x, F, J, r_d, c, dims, u_max, du_max, dxc, out):  # pra
             for j in range(n):
                 acc = 0.0
                 for k in range(m):
-                    acc += c[oLam + i * m + k] * h0[k, j]
-                h[i, j] = acc
-    eu = np.empty(m)
+                    acc += c[oLam + i * m + k] * h0[k * n + j]
+                h[i * n + j] = acc
+    eu = ws[pos : pos + m]
+    pos += m
     for i in range(m):
         eu[i] = u[i] - ud[i]
-    phi2 = np.empty(k2)
+    phi2 = ws[pos : pos + k2]
+    pos += k2
     phi2[:s] = F
     phi2[s:] = u
     # Ar x + Theta2 phi2
-    v = np.empty(n)
+    v = ws[pos : pos + n]
+    pos += n
     for i in range(n):
         a = 0.0
         for j in range(n):
@@ -205,57 +239,68 @@ def compensator_core(xc, x, F, J, r_d, c, dims, u_max, du_max, dxc, out):  # pra
         for j in range(k2):
             b += xc[oT2 + i * k2 + j] * phi2[j]
         v[i] = a + b
-    ku = np.empty(m)
+    ku = ws[pos : pos + m]
+    pos += m
     _mv(c, oKu, m, m, eu, ku)
-    cc = np.empty(m)
+    cc = ws[pos : pos + m]
+    pos += m
     for i in range(m):
         hv = 0.0
         for j in range(n):
-            hv += h[i, j] * v[j]
+            hv += h[i * n + j] * v[j]
         t3 = 0.0
         for j in range(n):
             t3 += xc[oT3 + i * n + j] * p[j]
         cc[i] = ((inner[i] + hv) - 2.0 * t3) - ku[i]
     # dTheta2 = -(h' eu) (G2 phi2)'
-    G2phi2 = np.empty(k2)
+    G2phi2 = ws[pos : pos + k2]
+    pos += k2
     _mv(c, oG2, k2, k2, phi2, G2phi2)
     for i in range(n):
         hte = 0.0
         for k in range(m):
-            hte += h[k, i] * eu[k]
+            hte += h[k * n + i] * eu[k]
         for j in range(k2):
             dxc[oT2 + i * k2 + j] = -hte * G2phi2[j]
     # M = (Lambda) Theta_r T_r^-1
-    Mt = np.empty((m, m))
+    Mt = ws[pos : pos + m * m]
+    pos += m * m
     for i in range(m):
         for j in range(m):
             acc = 0.0
             for k in range(m):
                 acc += xc[oR + i * m + k] * c[oTi + k * m + j]
-            Mt[i, j] = acc
+            Mt[i * m + j] = acc
     if lam_id == 0:
-        LT = np.empty((m, m))
+        LT = ws[pos : pos + m * m]
+        pos += m * m
         for i in range(m):
             for j in range(m):
                 acc = 0.0
                 for k in range(m):
                     acc += c[oLam + i * m + k] * xc[oR + k * m + j]
-                LT[i, j] = acc
+                LT[i * m + j] = acc
         for i in range(m):
             for j in range(m):
                 acc = 0.0
                 for k in range(m):
-                    acc += LT[i, k] * c[oTi + k * m + j]
-                Mt[i, j] = acc
-    w = np.empty(m)
+                    acc += LT[i * m + k] * c[oTi + k * m + j]
+                Mt[i * m + j] = acc
+    w = ws[pos : pos + m]
+    pos += m
     for i in range(m):
         acc = 0.0
         for j in range(m):
-            acc += Mt[i, j] * r_d[j]
+            acc += Mt[i * m + j] * r_d[j]
         w[i] = cc[i] + acc
-    sig = np.ones(m)
-    du = np.empty(m)
-    r = r_d.copy()
+    sig = ws[pos : pos + m]
+    pos += m
+    sig[:] = 1.0
+    du = ws[pos : pos + m]
+    pos += m
+    r = ws[pos : pos + m]
+    pos += m
+    r[:] = r_d
     if variant == 0:
         du[:] = w
     else:
@@ -272,14 +317,16 @@ def compensator_core(xc, x, F, J, r_d, c, dims, u_max, du_max, dxc, out):  # pra
             if sg != 1.0:
                 limited = True
         if variant == 1 and limited:
-            dw = np.empty(m)
+            dw = ws[pos : pos + m]
+            pos += m
             for i in range(m):
                 dw[i] = du[i] - w[i]
             if m == 1:
-                r[0] = r_d[0] + dw[0] / Mt[0, 0]
+                r[0] = r_d[0] + dw[0] / Mt[0]
             else:
-                corr = np.empty(m)
-                _solve_small(Mt, dw, corr)
+                corr = ws[pos : pos + m]
+                pos += m
+                _solve_small(Mt, dw, corr, ws[pos : pos + m * m + m], m)
                 for i in range(m):
                     r[i] = r_d[i] + corr[i]
     dxc[:n] = dxr1
@@ -289,7 +336,8 @@ def compensator_core(xc, x, F, J, r_d, c, dims, u_max, du_max, dxc, out):  # pra
             acc += c[oTi + i * m + j] * (r[j] - xr2[j])
         dxc[o2 + i] = acc
         dxc[ou + i] = du[i]
-    G3p = np.empty(n)
+    G3p = ws[pos : pos + n]
+    pos += n
     _mv(c, oG3, n, n, p, G3p)
     for i in range(m):
         mp2 = -p[n - m + i]
@@ -371,7 +419,8 @@ _SIGNATURE = (
 @kernel
 def compensator_rates(xc, x, F, J, r_d, c, dims, u_max, du_max, dxc, out):  # pragma: no cover
     """Entry point of :func:`compensator_core` (callable from Python, AOT-exported)."""
-    compensator_core(xc, x, F, J, r_d, c, dims, u_max, du_max, dxc, out)
+    ws = np.empty(workspace_size(dims[0], dims[1], dims[2]))
+    compensator_core(xc, x, F, J, r_d, c, dims, u_max, du_max, dxc, out, ws)
 
 
 def warm_up() -> None:
@@ -390,5 +439,6 @@ def warm_up() -> None:
 
 __all__ = [
     "VARIANT_CODES", "compensator_core", "compensator_rates", "pack_constants", "theta_r_ok",
+    "workspace_size",
     "warm_up",
 ]  # fmt: skip
