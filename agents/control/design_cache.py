@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -49,8 +50,8 @@ def cached(
     try:
         with np.load(path) as f:
             return {k: f[k].copy() for k in f.files}
-    except (OSError, KeyError, ValueError):
-        pass
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
+        pass  # absent or unreadable: solve again (and replace it)
     out = solve()
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
