@@ -8,10 +8,12 @@ Run from the repository root (``--quick`` skips the 64-vehicle and the 256-teamm
 1. One replica RK4 step (dt_ref 0.01 s) for 4/16/64/256 teammates: the numpy form (the test
    oracle, ``tests/dynamics/team_reference_oracle.py``) and the compiled kernel, interleaved
    rounds, CPU seconds per step (``time.process_time``), largest state difference.
-2. Vehicle-kind ticks (point mass full state and position-only, flyable quadrotor at 5 ms,
-   ``auv``): CPU per tick (these paths are not compiled yet: one column).
-3. Chapter 2 closed loop (Example 2.5.2, 20 s) fixed-step RK4 vs ``solve_ivp`` RK45, final-state
-   error of each against a DOP853 reference at rtol = atol = 1e-12.
+2. Vehicle-kind ticks: the point mass (full state and position-only) and ``auv`` Python steps
+   (the test oracles, ``tests/agents/pointmass_oracle.py``, ``auv_oracle.py``) beside the
+   compiled ticks; the flyable quadrotor at 5 ms (not compiled: one column).
+3. Chapter 2 closed loop (Example 2.5.2, 20 s) fixed-step RK4, numpy loop and compiled loop,
+   vs ``solve_ivp`` RK45, CPU seconds and the final-state error of each against a DOP853
+   reference at rtol = atol = 1e-12.
 4. Missions, lockstep: target-detection in-process and over Zenoh; 16/32/64 ``ideal`` and 32
    ``pointmass`` vehicles over Zenoh (one process each): clock-loop real-time factor, time to
    get every vehicle ready, vehicles lost, and per process (each vehicle's footprint line):
@@ -94,41 +96,103 @@ def replica_rows(sizes) -> None:
 def kind_rows() -> None:
     from refswarm.agents.vehicle_kinds import Setpoint, make_mover
 
-    print("\n== 2. vehicle-kind ticks (CPU per tick; not compiled: one column)")
+    from tests.agents.pointmass_oracle import OraclePointMassMover
+
+    print("\n== 2. vehicle-kind ticks (CPU per tick; numpy path = the test oracle)")
+    print(f"  {'':36s} {'numpy':>10} {'compiled':>10} {'speed-up':>9} {'x real time':>12}")
     sp = Setpoint(np.zeros(2), np.array([1.0, 0.0]), np.zeros(2), np.zeros(2))
-    for label, kind, dim, opts, goal in (
-        ("pointmass, full state (10 ms)", "pointmass", 2, {}, 50),
-        ("pointmass, position only (10 ms)", "pointmass", 2, {"position_only": 1}, 50),
-        ("auv (10 ms)", "auv", 2, {"seed": 1}, None),
+    for label, opts in (
+        ("pointmass, full state (10 ms)", {}),
+        ("pointmass, position only (10 ms)", {"position_only": 1}),
     ):
-        mv = make_mover(kind, dim, np.zeros(dim), np.array([1.0, 0.0]), opts)
-        us = cpu_per_call(lambda: mv.step(sp, 0.01, sp)) * 1e6  # noqa: B023
-        g = f"(goal <= {goal} us)" if goal else ""
-        print(f"  {label:36s} {us:8.1f} us  one vehicle x{1e4 / us:6.0f} real time {g}")
+        old = OraclePointMassMover(2, np.zeros(2), np.array([1.0, 0.0]), dict(opts))
+        new = make_mover("pointmass", 2, np.zeros(2), np.array([1.0, 0.0]), opts)
+        new.step(sp, 0.01, sp)  # compile or load the kernel outside the timing
+        o = cpu_per_call(lambda: old.step(sp, 0.01, sp)) * 1e6  # noqa: B023
+        c = cpu_per_call(lambda: new.step(sp, 0.01, sp)) * 1e6  # noqa: B023
+        print(
+            f"  {label:36s} {o:7.1f} us {c:7.1f} us {o / c:8.1f}x {1e4 / c:11.0f}x (goal <= 50 us)"
+        )
+    from tests.agents.auv_oracle import OracleAuvMover
+
+    old = OracleAuvMover(2, np.zeros(2), np.array([1.0, 0.0]), {"seed": 1})
+    new = make_mover("auv", 2, np.zeros(2), np.array([1.0, 0.0]), {"seed": 1})
+
+    def tick(mv):  # the runner records the applied tau every tick
+        mv.step(sp, 0.01, sp)
+        mv.control()
+
+    tick(new)  # compile or load the kernel outside the timing
+    o = cpu_per_call(lambda: tick(old)) * 1e6
+    c = cpu_per_call(lambda: tick(new)) * 1e6
+    print(
+        f"  {'auv (10 ms)':36s} {o:7.1f} us {c:7.1f} us {o / c:8.1f}x {1e4 / c:11.0f}x (goal >= 100x)"
+    )
+    auv_mission_row()
     from quadrotor_step import _vehicle, circle_setpoint
 
     q = _vehicle(0.005)
     fsp = circle_setpoint(0.0)
     us = cpu_per_call(lambda: q.step(fsp)) * 1e6
-    print(f"  {'flyable quadrotor step (5 ms)':36s} {us:8.1f} us  (goal <= 10 us)")
+    print(
+        f"  {'flyable quadrotor step (5 ms), numpy':36s} {us:7.1f} us  (goal <= 10 us; not compiled)"
+    )
+
+
+def auv_mission_row(duration_s: float = 10.0) -> None:
+    """The bundled auv-target-detection mission in one process: per-vehicle real-time factor
+    per CPU second, with the vehicles' Python step (the oracle) and with the compiled tick."""
+    from refswarm.missions.build import build
+    from refswarm.missions.loader import load
+    from refswarm.missions.runner import run
+
+    from tests.agents.auv_oracle import OracleAuvMover
+
+    path = LIBRARY / "auv-target-detection.yaml"
+    out = {}
+    for label in ("python", "compiled"):
+        m, lines, _ = load(path)
+        scn = build(m, lines, str(path), Overrides(duration_s=duration_s))
+        if label == "python":
+            for v in scn.vehicles:
+                v.mover.__class__ = OracleAuvMover
+        c0 = time.process_time()
+        run(scn)
+        out[label] = duration_s * len(scn.vehicles) / (time.process_time() - c0)
+    print(
+        f"  {'auv-target-detection, per vehicle':36s} x{out['python']:5.0f} (Python step) "
+        f"x{out['compiled']:5.0f} (compiled) real time per CPU second, in process (goal >= 100x)"
+    )
 
 
 def ch2_rows() -> None:
     import ch2_closed_loop as C
+    from refswarm.agents.closed_loop_kernel import run_spacecraft
+    from refswarm.missions.reproduce.ch2_setups import spacecraft
+
+    def cpu(fn):
+        t0 = time.process_time()
+        out = fn()
+        return time.process_time() - t0, out
 
     print("\n== 3. Chapter 2 closed loop (Example 2.5.2, 20 s): fixed-step RK4 vs solve_ivp")
+    print("   (CPU seconds; final-state error = max |z(20) - DOP853 rtol=atol=1e-12|, x / all z)")
     ref, _ = C.run_solve_ivp("DOP853", 1e-12, 1e-12)
-    t_ivp, (x_ivp, nfev) = C.timed(lambda: C.run_solve_ivp(), 1)
-    e_ivp = float(np.max(np.abs(x_ivp[: ref.size] - ref)))
-    print(
-        f"  solve_ivp RK45 rtol 1e-6: {t_ivp:6.2f} s  final-state error {e_ivp:.1e}  ({nfev} rhs)"
-    )
-    for h in (5e-3, 2e-3):
-        t_rk, x_rk = C.timed(lambda: C.run_refswarm(h), 1)  # noqa: B023
-        e_rk = float(np.max(np.abs(x_rk[: ref.size] - ref)))
+    run_spacecraft(spacecraft(True), 5e-3)  # compile or load the kernel outside the timing
+    t_ivp, (z_ivp, nfev) = cpu(lambda: C.run_solve_ivp())
+
+    def err(z):
+        return f"{np.max(np.abs(z[:3] - ref[:3])):.1e} / {np.max(np.abs(z - ref)):.1e}"
+
+    print(f"  solve_ivp RK45 rtol 1e-6:      {t_ivp:6.3f} s  error {err(z_ivp)}  ({nfev} rhs)")
+    for h in (5e-3, 2e-3, 1e-3):
+        t_rk, z_rk = cpu(lambda: C.run_refswarm(h))  # noqa: B023
+        t_c, z_c = cpu(lambda: run_spacecraft(spacecraft(True), h))  # noqa: B023
         print(
-            f"  refswarm RK4 h = {h * 1e3:.0f} ms:    {t_rk:6.2f} s  final-state error {e_rk:.1e}"
-            f"  -> {t_ivp / t_rk:5.2f}x the speed of solve_ivp (goal >= 10x at equal error)"
+            f"  RK4 h = {h * 1e3:.0f} ms numpy loop:      {t_rk:6.3f} s  error {err(z_rk)}"
+            f"  -> {t_ivp / t_rk:5.2f}x solve_ivp\n"
+            f"  RK4 h = {h * 1e3:.0f} ms compiled loop:   {t_c:6.3f} s  error {err(z_c)}"
+            f"  -> {t_ivp / t_c:5.2f}x solve_ivp (goal >= 10x at equal or better error)"
         )
 
 

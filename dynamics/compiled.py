@@ -33,6 +33,15 @@ AOT_ENV = "REFSWARM_KERNELS"
 AOT_AUTO = "auto"
 #: Modules that hold kernels (imported by :func:`ensure_aot` to collect the exports).
 KERNEL_MODULES = ("refswarm.dynamics.team_reference",)
+# --- vehicle-kind kernels (issue 12, branch j12a): compensator, observer, point-mass tick ---
+KERNEL_MODULES += (
+    "refswarm.agents.control.compensator_kernel",
+    "refswarm.agents.control.observers.double_integrator",
+    "refswarm.agents.pointmass_tick",
+    "refswarm.agents.closed_loop_kernel",
+    "refswarm.agents.auv_tick",
+)
+# --- end of the vehicle-kind kernels ---
 _EXPORTS: dict[str, tuple[str, Callable]] = {}
 _AOT = None
 

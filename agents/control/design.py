@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from refswarm.agents.control.design_cache import cached
 
 
 class DesignError(ValueError):
@@ -46,17 +47,22 @@ def require_hurwitz(mat: np.ndarray, name: str) -> None:
         raise DesignError(f"{name} must be Hurwitz; eigenvalues {np.round(eig, 6).tolist()}")
 
 
+def _solve_care(Ar, Br, R1, R2) -> dict[str, np.ndarray]:
+    import control  # imported here: python-control pulls in matplotlib (about 1.5 s, 100 MB)
+
+    P, _, G = control.care(Ar, Br, R1, R2)
+    return {"P": np.asarray(0.5 * (P + P.T)), "K": -np.asarray(G)}
+
+
 def lqr_gain(Ar: np.ndarray, Br: np.ndarray, R1: np.ndarray, R2: np.ndarray):
     """Stabilising CARE solution ``P`` of (2.7) and ``K = -R2^{-1} Br^T P`` of (2.6).
 
-    Uses ``control.care`` (python-control), which agrees with SciPy's solver.
+    Uses ``control.care`` (python-control), which agrees with SciPy's solver; through the
+    design directory of :mod:`refswarm.agents.control.design_cache` when ``REFSWARM_DESIGNS``
+    is set (the launcher's vehicles: solved once, no python-control in a vehicle process).
     """
-    import control  # imported here: python-control pulls in matplotlib (about 3 s)
-
-    P, _, G = control.care(Ar, Br, R1, R2)
-    P = 0.5 * (P + P.T)
-    K = -np.asarray(G)
-    return np.asarray(P), K
+    out = cached("care", (Ar, Br, R1, R2), lambda: _solve_care(Ar, Br, R1, R2))
+    return out["P"], out["K"]
 
 
 def care_residual(Ar, Br, R1, R2, P) -> float:
