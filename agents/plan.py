@@ -115,6 +115,7 @@ class MissionState:
         a = self.active
         self.pair_mask = a[:, None] & a[None, :] & ~np.eye(a.size, dtype=bool)
         self._uniform = self.scale_ramp is None and bool(np.all(self.scale == 1.0))
+        self._program = None  # the compiled form of ``traj``, encoded by the first replica
 
     def copy(self) -> MissionState:
         return MissionState(

@@ -25,7 +25,8 @@ import bisect
 import numpy as np
 from refswarm.agents.plan import MissionState, TeamPlan, apply_decision
 from refswarm.comms.messages import Decision, quantised_digest
-from refswarm.dynamics.team_reference import rk4_kernel
+from refswarm.dynamics.team_reference import team_steps
+from refswarm.dynamics.trajectory_kernel import encode
 
 NEW, DUPLICATE, PENDING, REPLAYED, STALE = "new", "duplicate", "pending", "replayed", "stale"
 
@@ -39,9 +40,9 @@ class Replica:
         self.plan = plan
         self.H = int(horizon_ticks)
         self.k = 0
-        self.X = plan.X0.astype(float).copy()
-        self._hist = np.empty((self.H + 1,) + self.X.shape)
-        self._hist[0] = self.X
+        self._hist = np.empty((self.H + 1,) + plan.X0.shape)
+        self._hist[0] = plan.X0
+        self.X = self._hist[0]  # X[k] is the ring's slot k % (H + 1), written in place
         self.log: list[Decision] = []
         self._orders: list[tuple[int, int, int]] = []
         self._keys: set[tuple[int, int]] = set()
@@ -54,60 +55,22 @@ class Replica:
         self._obst = np.ascontiguousarray(plan.obstacles, dtype=float).reshape(-1, d)
         self._gains = plan.params.gains
         self._fpar = plan.params.packed
-        self._des = np.empty((3, 3, plan.n, d))
-        self._beta1 = np.empty((3, 1, 1))
-        self._carry_M: MissionState | None = None
-        self._carry_k = -1
-        self._groups_M: MissionState | None = None
-        self._groups: list = []
+        self._prog_M: MissionState | None = None
+        self._prog = None
 
     # ----------------------------------------------------------------- integration
-    def _groups_of(self, M: MissionState) -> list:
-        """``(trajectory, index)`` per trajectory group of ``M``, the index as a slice or an
-        int where it can be (basic indexing: a fraction of the cost of an index array)."""
-        if self._groups_M is M:
-            return self._groups
-        out = []
-        for tr, idx in M._groups:
-            if idx.size == 1:
-                ix = int(idx[0])
-            elif np.all(np.diff(idx) == 1):
-                ix = slice(int(idx[0]), int(idx[-1]) + 1)
-            else:
-                ix = idx
-            out.append((tr, ix))
-        self._groups_M, self._groups = M, out
-        return out
-
-    def _fill_desired(self, e: int, t: float, M: MissionState) -> None:
-        """Desired triple of every vehicle at ``t`` into ``self._des[e]`` (one call per
-        trajectory group of ``M``)."""
-        P, V, A = self._des[e]
-        for tr, ix in self._groups_of(M):
-            P[ix], V[ix], A[ix] = tr(t)
-
-    def _stage_inputs(self, k: int, M: MissionState) -> tuple[np.ndarray, np.ndarray]:
-        """Desired triples and ``beta`` at the three stage times ``t_k``, ``t_k + h/2``,
-        ``t_{k+1}`` of the RK4 step (``t`` always from the integer tick).  The values at
-        ``t_{k+1}`` are those of the next step's ``t_k`` when the mission state is the same
-        object (pure functions of ``(M, t)``: the same bits), so they are carried over."""
-        h = self.plan.dt
-        times = (k * h, k * h + 0.5 * h, (k + 1) * h)
-        if self._carry_M is M and self._carry_k == k:
-            self._des[0] = self._des[2]
-        else:
-            self._fill_desired(0, times[0], M)
-        self._fill_desired(1, times[1], M)
-        self._fill_desired(2, times[2], M)
-        self._carry_M, self._carry_k = M, k + 1
-        if M._uniform:
-            betas = self._beta1
-            betas[0, 0, 0] = M.beta_scalar(times[0])
-            betas[1, 0, 0] = M.beta_scalar(times[1])
-            betas[2, 0, 0] = M.beta_scalar(times[2])
-        else:
-            betas = np.ascontiguousarray(np.stack([M.beta(t) for t in times]), dtype=float)
-        return self._des, betas
+    def _load(self, M: MissionState) -> None:
+        """The compiled inputs of mission state ``M``: its trajectory program (encoded once
+        per mission state, shared by the replicas of a process) and its ``beta`` ramp."""
+        prog = M._program
+        if prog is None:
+            prog = M._program = encode(M.traj, self.plan.dim)
+        self._prog = prog
+        self._ext = np.zeros((3, max(len(prog.external), 1), 3, self.plan.dim))
+        self._ramp = np.array([*M.beta_ramp, 1.0 if M._uniform else 0.0], dtype=float)
+        self._betas = np.zeros((3, 1, 1))
+        self._batch_ok = M._uniform and not prog.external
+        self._prog_M = M
 
     def _apply_due(self) -> None:
         """Fold the decisions stamped exactly ``k`` into the mission state."""
@@ -116,34 +79,55 @@ class Replica:
             self.state = apply_decision(self.state, self.log[i], self.plan)
             i += 1
 
-    def step(self) -> None:
-        """``X[k+1] = Phi(X[k], k, M[k])`` (one RK4 step, compiled) and ``k += 1``."""
-        self._apply_due()
-        k = self.k
+    def _run(self, nsteps: int) -> None:
+        """``nsteps`` steps under the current mission state, one compiled call."""
         M = self.state
-        des, betas = self._stage_inputs(k, M)
-        X_new = np.empty_like(self.X)
-        acc = np.empty((self.plan.n, self.plan.dim))
-        rk4_kernel(
-            self.X,
-            self.plan.dt,
-            des,
+        if M is not self._prog_M or M._program is not self._prog:
+            self._load(M)
+        k = self.k
+        h = self.plan.dt
+        betas = self._betas
+        if not self._batch_ok:
+            nsteps = 1
+            times = (k * h, k * h + 0.5 * h, (k + 1) * h)
+            if not M._uniform:
+                betas = np.ascontiguousarray(np.stack([M.beta(t) for t in times]), dtype=float)
+            for e, t in enumerate(times):
+                self._prog.fill_external(t, self._ext[e])
+        prog = self._prog
+        team_steps(
+            self._hist,
+            k,
+            nsteps,
+            h,
             self._gains,
             self._fpar,
+            self._ramp,
             betas,
             M.pair_mask,
             self._obst,
-            X_new,
-            acc,
+            prog.nodes,
+            prog.params,
+            prog.roots,
+            self._ext,
+            self.acc,
         )
-        self.X = X_new
-        self.acc = acc
-        self.k = k + 1
-        self._hist[self.k % (self.H + 1)] = X_new
+        self.k = k + nsteps
+        self.X = self._hist[self.k % (self.H + 1)]
+
+    def step(self) -> None:
+        """``X[k+1] = Phi(X[k], k, M[k])`` (one RK4 step, compiled) and ``k += 1``."""
+        self._apply_due()
+        self._run(1)
 
     def advance_to(self, k: int) -> None:
+        """Step to tick ``k``: between two decision stamps (and at most one history length)
+        in one compiled call."""
         while self.k < k:
-            self.step()
+            self._apply_due()
+            j = bisect.bisect_left(self._orders, (self.k + 1, -1, -1))
+            stop = k if j == len(self._orders) else min(k, self._orders[j][0])
+            self._run(max(1, min(stop - self.k, self.H)))
 
     # ----------------------------------------------------------------- decisions
     def has(self, dec: Decision) -> bool:
@@ -184,8 +168,8 @@ class Replica:
             added += 1
         k_now = self.k
         self.k = 0
-        self.X = self.plan.X0.astype(float).copy()
-        self._hist[0] = self.X
+        self._hist[0] = self.plan.X0
+        self.X = self._hist[0]
         self.state = self.plan.initial_state()
         self.replayed_ticks += k_now
         self.advance_to(k_now)
@@ -199,20 +183,19 @@ class Replica:
             return self.positions()
         ahead = Replica.__new__(Replica)
         ahead.__dict__.update(self.__dict__)
-        ahead._hist = np.empty((2,) + self.X.shape)
+        # its own buffers: the history ring and the accelerations are written in place
         ahead.H = 1
-        # its own scratch buffers: the stage inputs carried from one step to the next live
-        # there, and this replica must find its own again at its next step
-        ahead._des = np.empty_like(self._des)
-        ahead._beta1 = np.empty_like(self._beta1)
-        ahead._carry_M, ahead._carry_k = None, -1
+        ahead._hist = np.empty((2,) + self.X.shape)
+        ahead._hist[self.k % 2] = self.X
+        ahead.acc = self.acc.copy()
+        ahead._prog_M = None
         ahead.advance_to(k)
         return ahead.positions().copy()
 
     def _rewind(self, k_d: int) -> None:
         k_now = self.k
         self.k = k_d
-        self.X = self._hist[k_d % (self.H + 1)].copy()
+        self.X = self._hist[k_d % (self.H + 1)]
         state = self.plan.initial_state()
         for d in self.log:
             if d.tick >= k_d:

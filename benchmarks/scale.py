@@ -60,14 +60,21 @@ def cpu_per_call(fn, budget_s: float = 0.6, min_calls: int = 5) -> float:
 def replica_rows(sizes) -> None:
     from replica_step import make_plan
 
-    print("== 1. replica RK4 step, dt_ref = 0.01 s (CPU per step; 3 interleaved rounds, best)")
     print(
-        f"{'n':>5} {'numpy':>11} {'compiled':>11} {'speed-up':>9} {'x real time':>12} {'max|dX|':>9}"
+        "== 1. replica RK4 step, dt_ref = 0.01 s (CPU per step; 3 interleaved rounds, best):"
+        " numpy oracle, one compiled call per step (desired trajectories, beta ramp and the"
+        " four stages in the kernel), 100 steps per call (replay, advance_to)"
     )
+    print(
+        f"{'n':>5} {'numpy':>11} {'compiled':>11} {'speed-up':>9} {'x real time':>12}"
+        f" {'batch/step':>11} {'x real time':>12} {'max|dX|':>9}  goal"
+    )
+    goals = {4: "<= 5 us", 64: "<= 50 us", 256: "<= 333 us (30x)"}
     for n in sizes:
         plan = make_plan(n)
         rep = Replica(plan, 10)
         rep.step()
+        bat = Replica(plan, 200)
         M = rep.state
         X = [plan.X0.copy()]
         k = [0]
@@ -76,18 +83,28 @@ def replica_rows(sizes) -> None:
             X[0], _ = oracle.rk4_step(X[0], k[0], M, plan)  # noqa: B023
             k[0] += 1  # noqa: B023
 
-        old, new = [], []
+        def batch():
+            bat.advance_to(bat.k + 100)  # noqa: B023
+
+        old, new, many = [], [], []
         for _ in range(3):
             old.append(cpu_per_call(numpy_step, 0.4 if n < 256 else 1.0))
             new.append(cpu_per_call(rep.step, 0.4))
+            many.append(cpu_per_call(batch, 0.4, 2) / 100)
         a, b = Replica(plan, 10), plan.X0.copy()
         for j in range(50):
             a.step()
             b, _ = oracle.rk4_step(b, j, plan.initial_state(), plan)
         err = float(np.max(np.abs(a.X - b)))
-        o, c = min(old), min(new)
+        o, c, m = min(old), min(new), min(many)
+        g = goals.get(n, "")
+        met = ""
+        if g:
+            limit = float(g.split()[1])
+            met = "met" if c * 1e6 <= limit else "NOT met"
         print(
-            f"{n:5d} {o * 1e6:8.1f} us {c * 1e6:8.1f} us {o / c:8.1f}x {0.01 / c:11.0f}x {err:9.1e}"
+            f"{n:5d} {o * 1e6:8.1f} us {c * 1e6:8.1f} us {o / c:8.1f}x {0.01 / c:11.0f}x"
+            f" {m * 1e6:8.1f} us {0.01 / m:11.0f}x {err:9.1e}  {g} {met}"
         )
 
 

@@ -30,7 +30,7 @@ from pathlib import Path
 #: Environment variable naming the directory of the ahead-of-time kernel module.
 AOT_ENV = "REFSWARM_KERNELS"
 #: Modules that hold kernels (imported by :func:`ensure_aot` to collect the exports).
-KERNEL_MODULES = ("refswarm.dynamics.team_reference",)
+KERNEL_MODULES = ("refswarm.dynamics.trajectory_kernel", "refswarm.dynamics.team_reference")
 _EXPORTS: dict[str, tuple[str, Callable]] = {}
 _AOT = None
 

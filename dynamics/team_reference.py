@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from refswarm.dynamics.compiled import export, kernel
+from refswarm.dynamics.trajectory_kernel import eval_nodes, log_ramp_k
 
 #: Distance floor of the force evaluation: only prevents division by zero.
 D_FLOOR = 1e-3
@@ -112,13 +113,6 @@ class ReferenceParameters:
 
 
 # ------------------------------------------------------------------ compiled kernels
-#: X, h, desired, gains, packed floats, betas, pair mask, obstacles, X_new, acc0 (all C order)
-_RK4_SIGNATURE = (
-    "void(f8[:, ::1], f8, f8[:, :, :, ::1], f8[:, ::1], f8[::1], f8[:, :, ::1], b1[:, ::1],"
-    " f8[:, ::1], f8[:, ::1], f8[:, ::1])"
-)
-
-
 @kernel
 def _pair_forces(pos, vel, alpha, beta, r_cut, c_damp, r_damp, mask, out):  # pragma: no cover
     """``out += f_c`` (10.7) and, if ``c_damp > 0``, the closing damping (one pass over pairs).
@@ -142,6 +136,11 @@ def _pair_forces(pos, vel, alpha, beta, r_cut, c_damp, r_damp, mask, out):  # pr
         xi = pos[i, 0]
         yi = pos[i, 1]
         zi = pos[i, 2] if three else 0.0
+        # row i's sum in registers (the same additions in the same order as into out[i]:
+        # out[i] already holds the terms of the pairs (j, i), j < i)
+        ax = out[i, 0]
+        ay = out[i, 1]
+        az = out[i, 2] if three else 0.0
         for j in range(i + 1, n):
             if not mask[i, j]:
                 continue
@@ -174,14 +173,18 @@ def _pair_forces(pos, vel, alpha, beta, r_cut, c_damp, r_damp, mask, out):  # pr
                     w += (c_damp * (u * u)) * (-s) * inv
             fx = w * dx
             fy = w * dy
-            out[i, 0] += fx
+            ax += fx
             out[j, 0] -= fx
-            out[i, 1] += fy
+            ay += fy
             out[j, 1] -= fy
             if three:
                 fz = w * dz
-                out[i, 2] += fz
+                az += fz
                 out[j, 2] -= fz
+        out[i, 0] = ax
+        out[i, 1] = ay
+        if three:
+            out[i, 2] = az
 
 
 @kernel
@@ -251,7 +254,42 @@ def _acceleration(X, dim, des, gains, fpar, beta, mask, obstacles, acc):  # prag
         _limit(acc, vel, fpar[_AMAX], fpar[_VMAX])
 
 
-@export("team_rk4", _RK4_SIGNATURE)
+@kernel
+def _rk4(
+    X, h, des, gains, fpar, betas, mask, obstacles, X_new, acc0, ks, Xs, acc
+):  # pragma: no cover
+    """:func:`rk4_kernel` on caller-supplied scratch: ``ks`` (4, n, 2 dim) holds the stage
+    derivatives, ``Xs`` (n, 2 dim) the stage state, ``acc`` (n, dim) the stage accelerations."""
+    n, m = X.shape
+    dim = m // 2
+    for s in range(4):
+        if s == 0:
+            Xs[:, :] = X
+        else:
+            c = h if s == 3 else 0.5 * h
+            kp = ks[s - 1]
+            for i in range(n):
+                for k in range(m):
+                    Xs[i, k] = X[i, k] + c * kp[i, k]
+        e = 0 if s == 0 else (2 if s == 3 else 1)
+        _acceleration(Xs, dim, des[e], gains, fpar, betas[e], mask, obstacles, acc)
+        kc = ks[s]
+        for i in range(n):
+            for k in range(dim):
+                kc[i, k] = Xs[i, dim + k]
+                kc[i, dim + k] = acc[i, k]
+    h6 = h / 6.0
+    k1 = ks[0]
+    k2 = ks[1]
+    k3 = ks[2]
+    k4 = ks[3]
+    for i in range(n):
+        for k in range(m):
+            X_new[i, k] = X[i, k] + h6 * (((k1[i, k] + 2.0 * k2[i, k]) + 2.0 * k3[i, k]) + k4[i, k])
+        for k in range(dim):
+            acc0[i, k] = k1[i, dim + k]
+
+
 @kernel
 def rk4_kernel(X, h, des, gains, fpar, betas, mask, obstacles, X_new, acc0):  # pragma: no cover
     """One classical RK4 step of the team, ``X_new = X + h/6 (k1 + 2 k2 + 2 k3 + k4)``.
@@ -261,36 +299,78 @@ def rk4_kernel(X, h, des, gains, fpar, betas, mask, obstacles, X_new, acc0):  # 
     the accelerations of the first stage (the reference acceleration at ``t``).
     """
     n, m = X.shape
+    ks = np.empty((4, n, m))
+    Xs = np.empty((n, m))
+    acc = np.empty((n, m // 2))
+    _rk4(X, h, des, gains, fpar, betas, mask, obstacles, X_new, acc0, ks, Xs, acc)
+
+
+#: ramp = [start, duration, beta from, beta to, 1 if beta is shared (then computed here)]
+_STEPS_SIGNATURE = (
+    "void(f8[:, :, ::1], i8, i8, f8, f8[:, ::1], f8[::1], f8[::1], f8[:, :, ::1], b1[:, ::1],"
+    " f8[:, ::1], i8[:, ::1], f8[::1], i8[::1], f8[:, :, :, ::1], f8[:, ::1])"
+)
+
+
+@export("team_steps", _STEPS_SIGNATURE)
+@kernel
+def team_steps(
+    hist, k0, nsteps, h, gains, fpar, ramp, betas, mask, obstacles, nodes, q, roots, ext, acc0
+):  # pragma: no cover
+    """``nsteps`` RK4 steps of the team from ``X[k0]``, the whole step compiled.
+
+    ``hist`` (H + 1, n, 2 dim) is the replica's ring of states: ``X[k]`` is ``hist[k % (H +
+    1)]``; each step reads its slot and writes the next.  The desired triples of (10.4) at
+    the stage times ``t_k``, ``t_k + h/2``, ``t_{k+1}`` (``t`` from the integer tick) come from
+    the trajectory program ``nodes, q, roots`` (:mod:`refswarm.dynamics.trajectory_kernel`;
+    ``ext`` (3, E, 3, dim) holds its Python-evaluated nodes at the three times, then
+    ``nsteps`` is 1), each value at ``t_{k+1}`` reused as the next step's ``t_k``.  With
+    ``ramp[4] > 0`` ``beta`` is the shared log-ramp of ``ramp[:4]`` at the stage times,
+    otherwise ``betas`` (3, n, n) (then ``nsteps`` is 1).  ``acc0`` receives the reference
+    accelerations at the last step's ``t_k``.
+    """
+    H1, n, m = hist.shape
     dim = m // 2
-    k1 = np.empty((n, m))
-    k2 = np.empty((n, m))
-    k3 = np.empty((n, m))
-    k4 = np.empty((n, m))
+    nodeout = np.empty((max(nodes.shape[0], 1), 3, dim))
+    des = np.empty((3, 3, n, dim))
+    ks = np.empty((4, n, m))
     Xs = np.empty((n, m))
     acc = np.empty((n, dim))
-    stages = (k1, k2, k3, k4)
-    for s in range(4):
-        ks = stages[s]
-        if s == 0:
-            Xs[:, :] = X
-        else:
-            c = h if s == 3 else 0.5 * h
-            kp = stages[s - 1]
+    shared = ramp[4] > 0.0
+    bsh = np.empty((3, 1, 1))
+    for step in range(nsteps):
+        k = k0 + step
+        for e in range(3):
+            if e == 0 and step > 0:
+                des[0, :, :, :] = des[2]
+                bsh[0, 0, 0] = bsh[2, 0, 0]
+                continue
+            t = k * h if e == 0 else (k * h + 0.5 * h if e == 1 else (k + 1) * h)
+            eval_nodes(t, nodes, q, dim, ext[e], nodeout)
+            de = des[e]
             for i in range(n):
-                for k in range(m):
-                    Xs[i, k] = X[i, k] + c * kp[i, k]
-        e = 0 if s == 0 else (2 if s == 3 else 1)
-        _acceleration(Xs, dim, des[e], gains, fpar, betas[e], mask, obstacles, acc)
-        for i in range(n):
-            for k in range(dim):
-                ks[i, k] = Xs[i, dim + k]
-                ks[i, dim + k] = acc[i, k]
-    h6 = h / 6.0
-    for i in range(n):
-        for k in range(m):
-            X_new[i, k] = X[i, k] + h6 * (((k1[i, k] + 2.0 * k2[i, k]) + 2.0 * k3[i, k]) + k4[i, k])
-        for k in range(dim):
-            acc0[i, k] = k1[i, dim + k]
+                r = nodeout[roots[i]]
+                for c in range(3):
+                    for kk in range(dim):
+                        de[c, i, kk] = r[c, kk]
+            if shared:
+                bsh[e, 0, 0] = log_ramp_k(t, ramp[0], ramp[1], ramp[2], ramp[3])
+        B = bsh if shared else betas
+        _rk4(
+            hist[k % H1],
+            h,
+            des,
+            gains,
+            fpar,
+            B,
+            mask,
+            obstacles,
+            hist[(k + 1) % H1],
+            acc0,
+            ks,
+            Xs,
+            acc,
+        )
 
 
 # ------------------------------------------------------------------ array API
@@ -477,6 +557,29 @@ def warm_up() -> None:
     mask = ~np.eye(2, dtype=bool)
     obst = np.array([[0.5, 0.0]])
     team_rk4_step(X, 0.01, np.zeros((3, 3, 2, 2)), params, np.full((3, 1, 1), 0.5), mask, obst)
+    from refswarm.dynamics.trajectories import Line
+    from refswarm.dynamics.trajectory_kernel import encode
+
+    prog = encode([Line(np.zeros(2), np.ones(2))] * 2, 2)
+    hist = np.zeros((3, 2, 4))
+    hist[0] = X
+    team_steps(
+        hist,
+        0,
+        2,
+        0.01,
+        params.gains,
+        params.packed,
+        np.array([0.0, 0.0, 0.5, 0.5, 1.0]),
+        np.zeros((3, 1, 1)),
+        mask,
+        obst,
+        prog.nodes,
+        prog.params,
+        prog.roots,
+        np.zeros((3, 1, 3, 2)),
+        np.zeros((2, 2)),
+    )
     team_acceleration(X, (np.zeros((2, 2)),) * 3, params, np.ones((2, 2)), mask, obst)
     limit_acceleration(X[:, 2:], X[:, 2:], 2.0, None)
     collision_force(X[:, :2], -0.5, 0.5, 6.0, mask)
@@ -497,5 +600,6 @@ __all__ = [
     "team_acceleration",
     "team_rhs",
     "team_rk4_step",
+    "team_steps",
     "warm_up",
 ]

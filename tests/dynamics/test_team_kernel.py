@@ -129,10 +129,10 @@ def test_replica_trajectory_follows_the_oracle_over_a_mission_second():
 
 def test_the_replica_runs_the_compiled_kernel():
     """The replica step goes through the numba kernel (no interpreted fallback)."""
-    from refswarm.dynamics.team_reference import rk4_kernel
+    from refswarm.dynamics.team_reference import team_steps
 
     rng = np.random.default_rng(0)
     rep = Replica(_plan(rng, 4, 2, False, False, 0), 5)
     rep.step()
-    assert len(rk4_kernel.signatures) >= 1
-    assert rk4_kernel.nopython_signatures
+    assert len(team_steps.signatures) >= 1
+    assert team_steps.nopython_signatures
