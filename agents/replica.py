@@ -67,9 +67,18 @@ class Replica:
             prog = M._program = encode(M.traj, self.plan.dim)
         self._prog = prog
         self._ext = np.zeros((3, max(len(prog.external), 1), 3, self.plan.dim))
-        self._ramp = np.array([*M.beta_ramp, 1.0 if M._uniform else 0.0], dtype=float)
-        self._betas = np.zeros((3, 1, 1))
-        self._batch_ok = M._uniform and not prog.external
+        one = np.ones((1, 1))
+        if M._uniform:
+            mode, s, T, S0, S1 = 0.0, 0.0, 0.0, one, one
+        elif M.scale_ramp is None:
+            mode, s, T, S0, S1 = 1.0, 0.0, 0.0, one, M.scale
+        else:
+            s, T, S0, S1 = M.scale_ramp
+            mode = 2.0
+        self._ramp = np.array([*M.beta_ramp, mode, s, T], dtype=float)
+        self._S0 = np.ascontiguousarray(S0, dtype=float)
+        self._S1 = np.ascontiguousarray(S1, dtype=float)
+        self._batch_ok = not prog.external
         self._prog_M = M
 
     def _apply_due(self) -> None:
@@ -86,13 +95,9 @@ class Replica:
             self._load(M)
         k = self.k
         h = self.plan.dt
-        betas = self._betas
         if not self._batch_ok:
             nsteps = 1
-            times = (k * h, k * h + 0.5 * h, (k + 1) * h)
-            if not M._uniform:
-                betas = np.ascontiguousarray(np.stack([M.beta(t) for t in times]), dtype=float)
-            for e, t in enumerate(times):
+            for e, t in enumerate((k * h, k * h + 0.5 * h, (k + 1) * h)):
                 self._prog.fill_external(t, self._ext[e])
         prog = self._prog
         team_steps(
@@ -103,7 +108,8 @@ class Replica:
             self._gains,
             self._fpar,
             self._ramp,
-            betas,
+            self._S0,
+            self._S1,
             M.pair_mask,
             self._obst,
             prog.nodes,

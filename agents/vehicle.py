@@ -19,6 +19,7 @@ never enters the reference systems directly, only through decisions (docs/ch10-c
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -89,16 +90,21 @@ class SetpointBlend:
         self._E: np.ndarray | None = None  # exp(A dt), formed at the first correction
         self.c = np.zeros(self.dim)
         self.cv = np.zeros(self.dim)
+        self._idle = True  # c = c' = 0: nothing to integrate (most ticks of most runs)
+        self._zero_accel = self._A[1, 0] * self.c + self._A[1, 1] * self.cv
 
     def jump(self, dp: np.ndarray, dv: np.ndarray) -> None:
         self.c = self.c - dp
         self.cv = self.cv - dv
+        self._idle = not (np.any(self.c) or np.any(self.cv))
 
     def accel(self) -> np.ndarray:
+        if self._idle:
+            return self._zero_accel
         return self._A[1, 0] * self.c + self._A[1, 1] * self.cv
 
     def step(self) -> None:
-        if not (np.any(self.c) or np.any(self.cv)):
+        if self._idle:
             return
         E = self._E
         if E is None:
@@ -111,6 +117,7 @@ class SetpointBlend:
         if np.max(np.abs(self.c)) < 1e-12 and np.max(np.abs(self.cv)) < 1e-12:
             self.c = np.zeros(self.dim)
             self.cv = np.zeros(self.dim)
+            self._idle = True
 
 
 class Vehicle:
@@ -279,7 +286,8 @@ class Vehicle:
     def _sense(self, k: int) -> None:
         pos = self.mover.position()
         for tg in self.targets:
-            d = float(np.linalg.norm(pos - tg.position[: self.dim]))
+            e = pos - tg.position[: self.dim]
+            d = math.sqrt(float(e @ e))  # np.linalg.norm's own formula, without its overhead
             if tg.index not in self.detected and d <= tg.detection_radius:
                 self.detected.add(tg.index)
                 known = tg.index in self.reported or any(

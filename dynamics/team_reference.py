@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from refswarm.dynamics.compiled import export, kernel
-from refswarm.dynamics.trajectory_kernel import eval_nodes, log_ramp_k
+from refswarm.dynamics.trajectory_kernel import eval_nodes, log_ramp_k, smoothstep5_k
 
 #: Distance floor of the force evaluation: only prevents division by zero.
 D_FLOOR = 1e-3
@@ -305,17 +305,48 @@ def rk4_kernel(X, h, des, gains, fpar, betas, mask, obstacles, X_new, acc0):  # 
     _rk4(X, h, des, gains, fpar, betas, mask, obstacles, X_new, acc0, ks, Xs, acc)
 
 
-#: ramp = [start, duration, beta from, beta to, 1 if beta is shared (then computed here)]
+#: indices of ``ramp`` (:func:`team_steps`): the shared beta's log-ramp, how pairs scale it
+#: (0: not, shared beta; 1: by the constant ``S1``; 2: log-ramped from ``S0`` to ``S1``) and the
+#: scale ramp's start and duration
+_B_START, _B_DUR, _B_FROM, _B_TO, _S_MODE, _S_START, _S_DUR = range(7)
 _STEPS_SIGNATURE = (
-    "void(f8[:, :, ::1], i8, i8, f8, f8[:, ::1], f8[::1], f8[::1], f8[:, :, ::1], b1[:, ::1],"
-    " f8[:, ::1], i8[:, ::1], f8[::1], i8[::1], f8[:, :, :, ::1], f8[:, ::1])"
+    "void(f8[:, :, ::1], i8, i8, f8, f8[:, ::1], f8[::1], f8[::1], f8[:, ::1], f8[:, ::1],"
+    " b1[:, ::1], f8[:, ::1], i8[:, ::1], f8[::1], i8[::1], f8[:, :, :, ::1], f8[:, ::1])"
 )
+
+
+@kernel
+def _betas_at(t, ramp, S0, S1, out):  # pragma: no cover
+    """``beta(t)`` into ``out`` ((1, 1) shared, or (n, n)): :meth:`MissionState.beta` with the
+    scale ramp ``exp(ln S0 + (ln S1 - ln S0) sigma(u))`` of docs/ch10-cooperative.md §3.1."""
+    b = log_ramp_k(t, ramp[_B_START], ramp[_B_DUR], ramp[_B_FROM], ramp[_B_TO])
+    mode = ramp[_S_MODE]
+    if mode == 0.0:
+        out[0, 0] = b
+        return
+    s = ramp[_S_START]
+    T = ramp[_S_DUR]
+    n = out.shape[0]
+    if mode == 1.0 or T <= 0.0 or t >= s + T:
+        for i in range(n):
+            for j in range(n):
+                out[i, j] = b * S1[i, j]
+    elif t <= s:
+        for i in range(n):
+            for j in range(n):
+                out[i, j] = b * S0[i, j]
+    else:
+        u = smoothstep5_k((t - s) / T)[0]
+        for i in range(n):
+            for j in range(n):
+                l0 = math.log(S0[i, j])
+                out[i, j] = b * math.exp(l0 + (math.log(S1[i, j]) - l0) * u)
 
 
 @export("team_steps", _STEPS_SIGNATURE)
 @kernel
 def team_steps(
-    hist, k0, nsteps, h, gains, fpar, ramp, betas, mask, obstacles, nodes, q, roots, ext, acc0
+    hist, k0, nsteps, h, gains, fpar, ramp, S0, S1, mask, obstacles, nodes, q, roots, ext, acc0
 ):  # pragma: no cover
     """``nsteps`` RK4 steps of the team from ``X[k0]``, the whole step compiled.
 
@@ -324,10 +355,10 @@ def team_steps(
     the stage times ``t_k``, ``t_k + h/2``, ``t_{k+1}`` (``t`` from the integer tick) come from
     the trajectory program ``nodes, q, roots`` (:mod:`refswarm.dynamics.trajectory_kernel`;
     ``ext`` (3, E, 3, dim) holds its Python-evaluated nodes at the three times, then
-    ``nsteps`` is 1), each value at ``t_{k+1}`` reused as the next step's ``t_k``.  With
-    ``ramp[4] > 0`` ``beta`` is the shared log-ramp of ``ramp[:4]`` at the stage times,
-    otherwise ``betas`` (3, n, n) (then ``nsteps`` is 1).  ``acc0`` receives the reference
-    accelerations at the last step's ``t_k``.
+    ``nsteps`` is 1), each value at ``t_{k+1}`` reused as the next step's ``t_k``.  ``beta``
+    at the same times is :func:`_betas_at` of ``ramp``, ``S0``, ``S1`` (the pair scales, (n, n),
+    or (1, 1) when unused).  ``acc0`` receives the reference accelerations at the last step's
+    ``t_k``.
     """
     H1, n, m = hist.shape
     dim = m // 2
@@ -336,14 +367,14 @@ def team_steps(
     ks = np.empty((4, n, m))
     Xs = np.empty((n, m))
     acc = np.empty((n, dim))
-    shared = ramp[4] > 0.0
-    bsh = np.empty((3, 1, 1))
+    nb = 1 if ramp[_S_MODE] == 0.0 else n
+    betas = np.empty((3, nb, nb))
     for step in range(nsteps):
         k = k0 + step
         for e in range(3):
             if e == 0 and step > 0:
                 des[0, :, :, :] = des[2]
-                bsh[0, 0, 0] = bsh[2, 0, 0]
+                betas[0, :, :] = betas[2]
                 continue
             t = k * h if e == 0 else (k * h + 0.5 * h if e == 1 else (k + 1) * h)
             eval_nodes(t, nodes, q, dim, ext[e], nodeout)
@@ -353,16 +384,14 @@ def team_steps(
                 for c in range(3):
                     for kk in range(dim):
                         de[c, i, kk] = r[c, kk]
-            if shared:
-                bsh[e, 0, 0] = log_ramp_k(t, ramp[0], ramp[1], ramp[2], ramp[3])
-        B = bsh if shared else betas
+            _betas_at(t, ramp, S0, S1, betas[e])
         _rk4(
             hist[k % H1],
             h,
             des,
             gains,
             fpar,
-            B,
+            betas,
             mask,
             obstacles,
             hist[(k + 1) % H1],
@@ -570,8 +599,9 @@ def warm_up() -> None:
         0.01,
         params.gains,
         params.packed,
-        np.array([0.0, 0.0, 0.5, 0.5, 1.0]),
-        np.zeros((3, 1, 1)),
+        np.array([0.0, 0.0, 0.5, 0.5, 2.0, 0.0, 1.0]),
+        np.ones((2, 2)),
+        np.full((2, 2), 2.0),
         mask,
         obst,
         prog.nodes,

@@ -471,7 +471,7 @@ def guard(vehicle: Vehicle, dt: float, announce: bool = False) -> Vehicle:
             if announce:
                 failure.announce()
             raise failure from exc
-        total = float(np.sum(np.abs(p)))
+        total = sum(map(abs, p.tolist()))
         if not total < limit:  # also NaN
             failure = VehicleFailure(
                 self.id,

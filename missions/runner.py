@@ -9,11 +9,13 @@ monitor or the recorder (they are the ``truth/<id>`` side of DESIGN.md).
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from refswarm.dynamics.compiled import kernel
 from refswarm.missions.build import Scenario
 
 
@@ -37,6 +39,8 @@ class Monitor:
 
     def __post_init__(self) -> None:
         self.target_min = np.full((max(self.n_targets, 0), self.n), np.inf)
+        self._close: np.ndarray | None = None  # scratch of the compiled per-tick figures
+        self._out = np.zeros(5)
 
 
 @dataclass
@@ -99,45 +103,107 @@ def record(rec: Recorder, k: int, rows: np.ndarray, n: int, d: int) -> None:
     rec.views.append(rows[:, 5 * d + 1 :].reshape(rows.shape[0], n, d).copy())
 
 
+@kernel
+def _truth_kernel(rows, d, safety, obstacles, targets, target_min, close, out):  # pragma: no cover
+    """The per-tick monitor figures of :func:`observe`, compiled (pairs ``a < b`` in row order).
+
+    ``out`` receives ``[min separation, min clearance, tracking error sum (added to its
+    incoming value), pairs closer than safety, any detection]``; ``close[a, b]`` marks those
+    pairs; ``target_min`` (targets, n) is lowered in place.
+    """
+    n = rows.shape[0]
+    m = np.inf
+    n_close = 0
+    n_alive = 0
+    for a in range(n):
+        alive_a = rows[a, 2 * d] > 0.5
+        n_alive += 1 if alive_a else 0
+        for b in range(n):
+            close[a, b] = False
+        if not alive_a:
+            continue
+        for b in range(a + 1, n):
+            if not rows[b, 2 * d] > 0.5:
+                continue
+            s = 0.0
+            for c in range(d):
+                e = rows[a, c] - rows[b, c]
+                s += e * e
+            dist = math.sqrt(s)
+            m = min(m, dist)
+            if dist < safety:
+                close[a, b] = True
+                n_close += 1
+    out[0] = m if n_alive >= 2 else np.nan
+    clear = np.inf
+    for a in range(n):
+        if not rows[a, 2 * d] > 0.5:
+            continue
+        for o in range(obstacles.shape[0]):
+            s = 0.0
+            for c in range(d):
+                e = rows[a, c] - obstacles[o, c]
+                s += e * e
+            clear = min(clear, math.sqrt(s))
+    out[1] = clear
+    for g in range(targets.shape[0]):
+        for a in range(n):
+            s = 0.0
+            for c in range(d):
+                e = rows[a, c] - targets[g, c]
+                s += e * e
+            target_min[g, a] = min(target_min[g, a], math.sqrt(s))
+    track = out[2]
+    for a in range(n):
+        if rows[a, 2 * d] > 0.5:
+            s = 0.0
+            for c in range(d):
+                e = rows[a, c] - rows[a, d + c]
+                s += e * e
+            track += s
+    out[2] = track
+    out[3] = n_close
+    det = 0.0
+    for a in range(n):
+        if rows[a, 2 * d + 1] > 0:
+            det = 1.0
+    out[4] = det
+
+
 def observe(scn: Scenario, mon: Monitor, k: int, tail_from: int, rows: np.ndarray) -> None:
     """Update the monitor with the :func:`tick_truth` rows of every vehicle at tick ``k``."""
     d = scn.plan.dim
-    pos = rows[:, :d]
-    sp = rows[:, d : 2 * d]
-    alive = rows[:, 2 * d] > 0.5
     t = k * scn.plan.dt
-    if alive.sum() >= 2:
-        P = pos[alive]
-        diff = P[:, None, :] - P[None, :, :]
-        dist = np.sqrt(np.sum(diff * diff, axis=-1))
-        np.fill_diagonal(dist, np.inf)
-        m = float(dist.min())
+    rows = np.ascontiguousarray(rows, dtype=float)
+    n = rows.shape[0]
+    if mon._close is None or mon._close.shape[0] != n:
+        mon._close = np.zeros((n, n), dtype=np.bool_)
+        tg = np.zeros((len(scn.targets), d))
+        for g in scn.targets:
+            tg[g.index] = g.position[:d]
+        mon._targets = tg
+        mon._obst = np.ascontiguousarray(scn.plan.obstacles, dtype=float).reshape(-1, d)
+    out = mon._out
+    out[2] = mon.track_sq
+    _truth_kernel(
+        rows, d, float(mon.safety), mon._obst, mon._targets, mon.target_min, mon._close, out
+    )
+    m = float(out[0])
+    if m == m:  # at least two alive
         if m < mon.min_sep:
             mon.min_sep, mon.min_sep_t = m, t
         if k >= tail_from:
             mon.final_sep = min(mon.final_sep, m)
-        idx = np.flatnonzero(alive)
-        close = {
-            (int(idx[a]), int(idx[b]))
-            for a, b in zip(*np.nonzero(dist < mon.safety), strict=True)
-            if a < b
-        }
-        mon.collisions += len(close - mon.close_pairs)
-        mon.close_pairs = close
-    obst = scn.plan.obstacles
-    if obst.shape[0]:
-        dd = np.sqrt(np.sum((pos[alive][:, None, :] - obst[None, :, :]) ** 2, axis=-1))
-        if dd.size:
-            mon.min_clear = min(mon.min_clear, float(dd.min()))
-    for tg in scn.targets:
-        dist = np.linalg.norm(pos - tg.position[None, : pos.shape[1]], axis=1)
-        mon.target_min[tg.index] = np.minimum(mon.target_min[tg.index], dist)
-    if mon.first_detection_s is None and np.any(rows[:, 2 * d + 1] > 0):
+        if out[3] or mon.close_pairs:
+            close = {(int(a), int(b)) for a, b in zip(*np.nonzero(mon._close), strict=True)}
+            mon.collisions += len(close - mon.close_pairs)
+            mon.close_pairs = close
+    mon.min_clear = min(mon.min_clear, float(out[1]))
+    if mon.first_detection_s is None and out[4] > 0:
         mon.first_detection_s = t
-    for j in np.flatnonzero(alive):
-        e = pos[j] - sp[j]
-        mon.track_sq += float(e @ e)
-        mon.track_count += 1
+    alive_count = int(np.count_nonzero(rows[:, 2 * d] > 0.5))
+    mon.track_sq = float(out[2])
+    mon.track_count += alive_count
 
 
 def _monitor(scn: Scenario, mon: Monitor, k: int, tail_from: int) -> None:

@@ -108,6 +108,8 @@ def _plan(dim: int, trajs) -> TeamPlan:
     tasks = {
         1: TaskDef(1, "spread", (Action("all", beta=2.0, ramp_s=1.0),)),
         2: TaskDef(2, "circle", (Action("all", lambda i, p: leaves(dim)["circle"], blend_s=0.5),)),
+        3: TaskDef(3, "investigate", (Action("payload", pair_beta_scale=3.0, ramp_s=0.5),)),
+        4: TaskDef(4, "pack", (Action("payload", pair_beta_scale=0.5),)),
     }
     return TeamPlan(
         tuple(range(1, n + 1)), 0.01, params, 0.5, np.zeros((0, dim)), X0, tuple(trajs), tasks
@@ -117,9 +119,15 @@ def _plan(dim: int, trajs) -> TeamPlan:
 @pytest.mark.parametrize("dim", [2, 3])
 def test_replica_batches_are_bit_identical_to_single_steps(dim):
     """``advance_to`` integrates between decision stamps in one compiled call; the states are
-    those of one call per step, to the bit, through a beta ramp and a task switch."""
+    those of one call per step, to the bit, through a beta ramp, pair-scale ramps and a task
+    switch."""
     plan = _plan(dim, _team(dim)[:9])
-    decs = [Decision(1, 1, 1, 40, 0, None, ()), Decision(2, 2, 2, 90, 0, None, ())]
+    decs = [
+        Decision(1, 1, 1, 40, 0, None, ()),
+        Decision(3, 1, 3, 60, 0, None, (1, 2, 3)),
+        Decision(2, 2, 2, 90, 0, None, ()),
+        Decision(4, 1, 4, 200, 0, None, (4, 5)),
+    ]
     a, b = Replica(plan, 400), Replica(plan, 400)
     for d in decs:
         a.insert(d)
@@ -130,6 +138,30 @@ def test_replica_batches_are_bit_identical_to_single_steps(dim):
     assert np.array_equal(a.X, b.X)
     assert np.array_equal(a.history(0, 300), b.history(0, 300))
     assert a.state.beta_ramp == b.state.beta_ramp and a.state.beta_ramp[3] == 2.0
+    assert a.state.scale[3, 4] == 0.5 and a.state.scale[0, 1] == 3.0
+
+
+def test_pair_scaled_beta_ramp_follows_the_oracle():
+    """beta scaled inside a subset, ramped (exp/log in the kernel) and then constant: replica
+    steps against the oracle's, whose beta comes from :meth:`MissionState.beta` (numpy)."""
+    from refswarm.agents.plan import apply_decision
+
+    from tests.dynamics import team_reference_oracle as oracle
+
+    for dim in (2, 3):
+        plan = _plan(dim, _team(dim)[:6])
+        rep = Replica(plan, 100)
+        dec = Decision(3, 1, 3, 5, 0, None, (1, 2, 3))
+        rep.insert(dec)
+        X, M = plan.X0.copy(), plan.initial_state()
+        for k in range(70):
+            if k == 5:
+                M = apply_decision(M, dec, plan)
+            rep.step()
+            X, acc = oracle.rk4_step(X, k, M, plan)
+            _close(rep.X, X)
+            _close(rep.acc, acc)
+        assert not M._uniform and M.scale_ramp is not None and M.scale[0, 2] == 3.0
 
 
 def test_replica_with_every_trajectory_type_follows_the_oracle():
