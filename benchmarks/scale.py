@@ -237,19 +237,36 @@ def mission_rows(quick: bool) -> None:
 
 
 def latency_rows() -> None:
+    from refswarm.comms.zenoh_session import DELIVERY_ENV
     from zenoh_team import generated_team
 
-    print("\n== 5. real-time decision latency (loopback, a decision every 0.25 s)")
+    print(
+        "\n== 5. real-time decision latency (loopback, a decision every 0.25 s; sender's put to"
+        " the receiver's Python thread): Zenoh callbacks (old) vs channel + pump thread (new)"
+    )
     tmp = Path(tempfile.mkdtemp(prefix="refswarm-scale-"))
+    goals = {4: 5.0, 16: 10.0}
     for n in (4, 16):
         p = tmp / f"lat-{n}.yaml"
         p.write_text(yaml.safe_dump(generated_team(n, "ideal", 15.0, 0.25)))
-        res, fig = run_processes(p, Overrides(), LaunchOptions(realtime=True))
-        for kind, st in fig["delivery_latency_s"].items():
-            print(
-                f"  {n:2d} vehicles, {kind}: {st['count']:5d} deliveries  p50 "
-                f"{1e3 * st['p50']:6.2f} ms  p99 {1e3 * st['p99']:6.2f} ms"
-            )
+        for mode in ("callback", "channel"):
+            saved = os.environ.get(DELIVERY_ENV)
+            os.environ[DELIVERY_ENV] = mode
+            try:
+                res, fig = run_processes(p, Overrides(), LaunchOptions(realtime=True))
+            finally:
+                if saved is None:
+                    os.environ.pop(DELIVERY_ENV, None)
+                else:
+                    os.environ[DELIVERY_ENV] = saved
+            for kind, st in fig["delivery_latency_s"].items():
+                p99 = 1e3 * st["p99"]
+                met = "met" if p99 < goals[n] else "NOT met"
+                print(
+                    f"  {n:2d} vehicles, {mode:8s} {kind}: {st['count']:5d} deliveries  p50 "
+                    f"{1e3 * st['p50']:6.2f} ms  p99 {p99:6.2f} ms  max {1e3 * st['max']:6.1f} ms"
+                    f"  (goal p99 < {goals[n]:.0f} ms: {met}; load {os.getloadavg()[0]:.1f})"
+                )
 
 
 def main() -> None:

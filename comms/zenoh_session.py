@@ -13,12 +13,21 @@ session, so that a team needs nothing installed beyond the Python package.
 from __future__ import annotations
 
 import json
+import os
 import socket
 import threading
 import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
+
+#: How samples reach Python: "channel" (default): Zenoh queues them in a FIFO channel without
+#: the GIL and one pump thread per subscription hands them over; "callback": Zenoh's own
+#: threads call Python, waiting for the GIL while this process computes (and, in the
+#: launcher, holding up the embedded router's routing meanwhile: docs/performance.md).
+DELIVERY_ENV = "REFSWARM_ZENOH_DELIVERY"
+#: Capacity of a subscription's channel (samples); never reached while its pump runs.
+CHANNEL_CAPACITY = 1 << 20
 
 #: Link lease (ms): a peer silent this long has its link closed (a killed peer's closes at
 #: once).  Zenoh's own default: a process starved or stopped for a second keeps its link
@@ -153,6 +162,9 @@ class ZenohBus:
         self._declared: list = []
         self._publishers: dict[str, object] = {}
         self._closed = False
+        self._spawner: tuple | None = None
+        if os.environ.get(DELIVERY_ENV, "channel") != "callback":
+            self._spawn(lambda: None, "zenoh-pump-start")  # the spawner, at this priority
 
     def key(self, suffix: str) -> str:
         return f"{self.prefix}/{suffix}"
@@ -175,6 +187,55 @@ class ZenohBus:
         else:
             pub.put(payload, attachment=attachment)
 
+    def listen(self, key_expr: str, on_sample: Callable) -> None:
+        """Call ``on_sample(sample)`` for every sample on the full key expression ``key_expr``,
+        on a pump thread of this process (``DELIVERY_ENV``): Zenoh's threads never wait for
+        the GIL, so a busy Python thread delays only its own process's reading, never the
+        routing of other processes' messages through this one.  Ends when the session closes."""
+        if os.environ.get(DELIVERY_ENV, "channel") == "callback":
+            self._declared.append(self.session.declare_subscriber(key_expr, on_sample))
+            return
+        sub = self.session.declare_subscriber(
+            key_expr, self._zenoh.handlers.FifoChannel(CHANNEL_CAPACITY)
+        )
+        self._declared.append(sub)
+        handler = sub.handler  # recv() on the handler, not the subscriber: undeclare may run
+
+        def pump() -> None:
+            while True:
+                try:
+                    sample = handler.recv()  # releases the GIL while it waits
+                except Exception:  # noqa: BLE001 - ZError: channel closed (undeclared)
+                    return
+                on_sample(sample)
+
+        self._spawn(pump, f"zenoh-pump {key_expr}")
+
+    def _spawn(self, target: Callable[[], None], name: str) -> None:
+        """Start a daemon thread at the priority this session was opened with: a thread
+        inherits its creator's, and a vehicle's computing thread lowers its own once the
+        session is open (``compute_below_link``), so the pumps are started by a thread made
+        here, before that."""
+        if self._spawner is None:
+            q: deque = deque()
+            ev = threading.Event()
+
+            def spawner() -> None:
+                while True:
+                    ev.wait()
+                    ev.clear()
+                    while q:
+                        item = q.popleft()
+                        if item is None:
+                            return
+                        threading.Thread(target=item[0], name=item[1], daemon=True).start()
+
+            self._spawner = (q, ev)
+            threading.Thread(target=spawner, name="zenoh-pump-spawner", daemon=True).start()
+        q, ev = self._spawner
+        q.append((target, name))
+        ev.set()
+
     def subscribe(self, suffix: str, inbox: Inbox | None = None) -> Inbox:
         """Push every sample on ``refswarm/<run>/<suffix>`` into ``inbox`` (made if None)."""
         box = inbox if inbox is not None else Inbox()
@@ -190,7 +251,7 @@ class ZenohBus:
                 )
             )
 
-        self._declared.append(self.session.declare_subscriber(self.key(suffix), on_sample))
+        self.listen(self.key(suffix), on_sample)
         return box
 
     def declare_alive(self, name: str) -> None:
@@ -223,6 +284,9 @@ class ZenohBus:
             except Exception:  # noqa: BLE001 - already gone with its session
                 pass
         self._declared.clear()
+        if self._spawner is not None:
+            self._spawner[0].append(None)
+            self._spawner[1].set()
         self.session.close()
 
     def __enter__(self) -> ZenohBus:

@@ -114,8 +114,7 @@ class ZenohEndpoint:
         self._held: list[tuple[int, int, bytes]] = []
         self._pub_key = f"team/{self.vehicle_id}"
         self._prefix = bus.key("team/")
-        self._sub = bus.session.declare_subscriber(bus.key("team/**"), self._on_sample)
-        bus._declared.append(self._sub)
+        bus.listen(bus.key("team/**"), self._on_sample)
 
     def attach_links(self, links: LinkModel) -> None:
         self.links = links

@@ -35,6 +35,25 @@ _EXPORTS: dict[str, tuple[str, Callable]] = {}
 _AOT = None
 
 
+def _numba_version() -> str:
+    """numba's version from its ``dist-info`` folder, without importing numba and without
+    ``importlib.metadata`` (which scans every path entry: 0.1-0.15 s of each vehicle's
+    start-up); ``importlib.metadata`` only if the folder is not next to the package."""
+    spec = importlib.util.find_spec("numba")
+    if spec is None or spec.origin is None:
+        return "none"
+    site = Path(spec.origin).parent.parent
+    found = sorted(site.glob("numba-*.dist-info"))
+    if len(found) == 1:
+        return found[0].name[len("numba-") : -len(".dist-info")]
+    try:
+        from importlib.metadata import version
+
+        return version("numba")
+    except Exception:  # noqa: BLE001 - numba absent: no AOT build to match anyway
+        return "none"
+
+
 def _sources_digest() -> str:
     """Digest of the kernel sources and of the toolchain versions (the AOT module's name)."""
     import numpy
@@ -44,12 +63,7 @@ def _sources_digest() -> str:
         spec = importlib.util.find_spec(mod)
         h.update(Path(spec.origin).read_bytes())
     h.update(Path(__file__).read_bytes())
-    try:
-        from importlib.metadata import version
-
-        numba_version = version("numba")
-    except Exception:  # noqa: BLE001 - numba absent: no AOT build to match anyway
-        numba_version = "none"
+    numba_version = _numba_version()
     h.update(f"{numba_version} {numpy.__version__} {sys.version} {sys.platform}".encode())
     return h.hexdigest()[:16]
 

@@ -22,6 +22,37 @@ def _wait_for(predicate, timeout):
     return predicate()
 
 
+def test_samples_reach_python_on_a_pump_thread_at_the_sessions_priority():
+    """No Zenoh thread waits for the GIL: a sample is handed to Python by a pump thread of the
+    session (not by Zenoh's own threads, which would stall routing through a busy launcher),
+    and a subscription made by a thread that lowered its priority (a vehicle's computing
+    thread) is still pumped at the priority the session was opened with."""
+    import threading
+
+    with EmbeddedRouter() as router, ZenohBus("t-pump", connect=[router.endpoint]) as bus:
+        opened_at = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+        seen: list = []
+
+        def on_sample(sample) -> None:
+            me = threading.current_thread()
+            seen.append((me.name, os.getpriority(os.PRIO_PROCESS, threading.get_native_id())))
+
+        def computing_thread() -> None:
+            tid = threading.get_native_id()
+            os.setpriority(os.PRIO_PROCESS, tid, min(19, opened_at + 3))
+            bus.listen(bus.key("team/**"), on_sample)
+
+        worker = threading.Thread(target=computing_thread)
+        worker.start()
+        worker.join()
+        time.sleep(0.2)
+        bus.put("team/1", b"x")
+        assert _wait_for(lambda: seen, 5.0)
+        name, nice = seen[0]
+        assert name.startswith("zenoh-pump"), name
+        assert nice == opened_at
+
+
 def test_messages_cross_the_embedded_router_in_order_with_attachments():
     with EmbeddedRouter() as router:
         with (
