@@ -84,7 +84,7 @@ def sample_truth(v, k: int) -> np.ndarray:
             v.mover.position(),
             v.mover.velocity(),
             v.setpoint.p,
-            v.replica.state.desired(t)[0][v.i],
+            v.replica.state.traj[v.i](t)[0],  # its own desired position only
             np.asarray(v.mover.control(), dtype=float).ravel(),
             [0.0 if v.lost else 1.0],
             v.replica.positions().ravel(),
