@@ -62,14 +62,21 @@ def cpu_per_call(fn, budget_s: float = 0.6, min_calls: int = 5) -> float:
 def replica_rows(sizes) -> None:
     from replica_step import make_plan
 
-    print("== 1. replica RK4 step, dt_ref = 0.01 s (CPU per step; 3 interleaved rounds, best)")
     print(
-        f"{'n':>5} {'numpy':>11} {'compiled':>11} {'speed-up':>9} {'x real time':>12} {'max|dX|':>9}"
+        "== 1. replica RK4 step, dt_ref = 0.01 s (CPU per step; 3 interleaved rounds, best):"
+        " numpy oracle, one compiled call per step (desired trajectories, beta ramp and the"
+        " four stages in the kernel), 100 steps per call (replay, advance_to)"
     )
+    print(
+        f"{'n':>5} {'numpy':>11} {'compiled':>11} {'speed-up':>9} {'x real time':>12}"
+        f" {'batch/step':>11} {'x real time':>12} {'max|dX|':>9}  goal"
+    )
+    goals = {4: "<= 5 us", 64: "<= 50 us", 256: "<= 333 us (30x)"}
     for n in sizes:
         plan = make_plan(n)
         rep = Replica(plan, 10)
         rep.step()
+        bat = Replica(plan, 200)
         M = rep.state
         X = [plan.X0.copy()]
         k = [0]
@@ -78,18 +85,28 @@ def replica_rows(sizes) -> None:
             X[0], _ = oracle.rk4_step(X[0], k[0], M, plan)  # noqa: B023
             k[0] += 1  # noqa: B023
 
-        old, new = [], []
+        def batch():
+            bat.advance_to(bat.k + 100)  # noqa: B023
+
+        old, new, many = [], [], []
         for _ in range(3):
             old.append(cpu_per_call(numpy_step, 0.4 if n < 256 else 1.0))
             new.append(cpu_per_call(rep.step, 0.4))
+            many.append(cpu_per_call(batch, 0.4, 2) / 100)
         a, b = Replica(plan, 10), plan.X0.copy()
         for j in range(50):
             a.step()
             b, _ = oracle.rk4_step(b, j, plan.initial_state(), plan)
         err = float(np.max(np.abs(a.X - b)))
-        o, c = min(old), min(new)
+        o, c, m = min(old), min(new), min(many)
+        g = goals.get(n, "")
+        met = ""
+        if g:
+            limit = float(g.split()[1])
+            met = "met" if c * 1e6 <= limit else "NOT met"
         print(
-            f"{n:5d} {o * 1e6:8.1f} us {c * 1e6:8.1f} us {o / c:8.1f}x {0.01 / c:11.0f}x {err:9.1e}"
+            f"{n:5d} {o * 1e6:8.1f} us {c * 1e6:8.1f} us {o / c:8.1f}x {0.01 / c:11.0f}x"
+            f" {m * 1e6:8.1f} us {0.01 / m:11.0f}x {err:9.1e}  {g} {met}"
         )
 
 
@@ -284,19 +301,36 @@ def mission_rows(quick: bool) -> None:
 
 
 def latency_rows() -> None:
+    from refswarm.comms.zenoh_session import DELIVERY_ENV
     from zenoh_team import generated_team
 
-    print("\n== 5. real-time decision latency (loopback, a decision every 0.25 s)")
+    print(
+        "\n== 5. real-time decision latency (loopback, a decision every 0.25 s; sender's put to"
+        " the receiver's Python thread): Zenoh callbacks (old) vs channel + pump thread (new)"
+    )
     tmp = Path(tempfile.mkdtemp(prefix="refswarm-scale-"))
+    goals = {4: 5.0, 16: 10.0}
     for n in (4, 16):
         p = tmp / f"lat-{n}.yaml"
         p.write_text(yaml.safe_dump(generated_team(n, "ideal", 15.0, 0.25)))
-        res, fig = run_processes(p, Overrides(), LaunchOptions(realtime=True))
-        for kind, st in fig["delivery_latency_s"].items():
-            print(
-                f"  {n:2d} vehicles, {kind}: {st['count']:5d} deliveries  p50 "
-                f"{1e3 * st['p50']:6.2f} ms  p99 {1e3 * st['p99']:6.2f} ms"
-            )
+        for mode in ("callback", "channel"):
+            saved = os.environ.get(DELIVERY_ENV)
+            os.environ[DELIVERY_ENV] = mode
+            try:
+                res, fig = run_processes(p, Overrides(), LaunchOptions(realtime=True))
+            finally:
+                if saved is None:
+                    os.environ.pop(DELIVERY_ENV, None)
+                else:
+                    os.environ[DELIVERY_ENV] = saved
+            for kind, st in fig["delivery_latency_s"].items():
+                p99 = 1e3 * st["p99"]
+                met = "met" if p99 < goals[n] else "NOT met"
+                print(
+                    f"  {n:2d} vehicles, {mode:8s} {kind}: {st['count']:5d} deliveries  p50 "
+                    f"{1e3 * st['p50']:6.2f} ms  p99 {p99:6.2f} ms  max {1e3 * st['max']:6.1f} ms"
+                    f"  (goal p99 < {goals[n]:.0f} ms: {met}; load {os.getloadavg()[0]:.1f})"
+                )
 
 
 def main() -> None:
