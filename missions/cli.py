@@ -940,6 +940,20 @@ def _debug() -> bool:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``refswarm`` command line; its exit code."""
+    rc = _main(argv)
+    if rc == 130 and argv is None:
+        # interrupted, about to exit: the interpreter's shutdown (about a second with Zenoh
+        # loaded) resets Python-level handlers to the default action, so a further Ctrl-C
+        # would kill the process (exit -2) instead of being ignored
+        import signal
+
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    return rc
+
+
+def _main(argv: list[str] | None) -> int:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     command = (sys.argv[1:] if argv is None else argv)[:1]
     if command == ["vehicle"]:
