@@ -16,11 +16,24 @@
 # m tracking RMS, actual vehicles within 1 cm of each other, thousands of limited steps).
 # The 0.1 scale is still a heavy airframe (a 6 kg quadrotor is typically 0.1-0.3 kg m^2).
 # position_omega 2 rad/s (position loop kp = 4, kv = 4; default 1.2).
-# SEED-SENSITIVE (measured): seeds 2 and 7 pass (min separation 0.59 m), seed 1 does not
-# (0.46 m at t = 1.5 s).  The vehicles track their references with about 0.12 m RMS and up to
-# 0.5 m during the cloud's manoeuvres, whatever the inertia (0.05), p2 rate bound (40/s) or
-# position gains: the lag is the inner loop's 8 rad/s attitude reference, so the references'
-# 0.64 m spacing leaves too little margin; jerk-limited references would be the next step.
+# Seed robustness (issue 14, benchmarks/seed_robustness.py): with the references' 1 m spacing,
+# a 3 m initial spread and the pair spacing lowered over 2 s, only 9 of seeds 1-40 kept 0.5 m.
+# The vehicles track with about 0.12 m RMS but lag up to 0.5-0.8 m in the cloud's manoeuvres
+# (the lag is the inner loop's 8 rad/s attitude reference, whatever the inertia, p2 rate bound
+# or position gains), while the reference separations fell to 0.59-0.66 m (0.33 m at seed 5,
+# during the start from the 3 m spread).  What the physics needs, in the mission:
+# * a wider team: beta = 2.41 (zero-force spacing (2.41/0.5)^(1/6) = 1.3 m), so that two
+#   vehicles lagging 0.3 m each still keep 0.5 m; the investigators keep the 0.71 m pair
+#   spacing that lets both be within 0.5 m of the target (pair_beta_scale 0.0259 = 0.125/1.3^6);
+# * a gentler transit: the pair blends to the target over 14 s, not 8 s (the quintic blend's
+#   own peak speed over the ~20 m is 1.875 x 20 / T: 2.7 m/s instead of 4.7 m/s), and closes
+#   its spacing over 8 s instead of 2 s, i.e. on the way rather than inside the cloud;
+# * the team placed within 1.5 m of its first desired point (team.initial, 3 m by default).
+# Measured after: seeds 1, 3, 5, 8 and the bundled 7 pass; 2 (0.47 m at t = 1.9 s) and 4
+# (obstacle clearance) do not.  What remains is mostly the start: the vehicles start level
+# while the references converge, a 0.2-0.4 m lag in the first 2 s; a reference that starts with zero
+# acceleration (jerk-limited start) would be the next step.  (Tried and worse: 1.3 m initial
+# spacing and a 14 s regroup; closing damping, which pushed the pair into the obstacles.)
 # Section 10.3.3, Figures 10.5-10.6 (see target-detection.yaml for the scenario).
 name: target-detection-quadrotor
 description: detect a target at 20 m, send the two closest, regroup (Sec. 10.3.3), quadrotors at 10 m
@@ -28,10 +41,11 @@ duration_s: 45
 dt_ref: 0.01
 seed: 7
 observer: 1
-reference: {accel_max: 3.0, speed_max: 5.0}
+reference: {accel_max: 3.0, speed_max: 5.0, beta: 2.41}
 team:
   kind: quadrotor
   perturbation: 0.2
+  initial: {spread_radius: 1.5, min_spacing: 1.0}
   options: {altitude: 10.0, inertia_scale: 0.1, position_omega: 2.0}
   vehicles:
     - {id: 1, role: master}
@@ -52,7 +66,7 @@ tasks:
   - number: 2
     name: investigate
     actions:
-      - {vehicles: payload, trajectory: payload, blend_s: 8, pair_beta_scale: 0.125, ramp_s: 2}
+      - {vehicles: payload, trajectory: payload, blend_s: 14, pair_beta_scale: 0.0259, ramp_s: 8}
   - number: 3
     name: regroup
     actions:

@@ -112,7 +112,7 @@ def test_quadrotor_target_detection_passes():
     m = sc["metrics"]
     assert m["saturation_violations"] == 0
     assert 0.0 < m["tracking_rms_m"] <= 0.25  # measured 0.125
-    assert m["min_separation_m"] >= 0.5  # measured 0.587 with the bundled seed 7: see below
+    assert m["min_separation_m"] >= 0.5  # the bundled seed 7 (seed dependence: see below)
     assert m["targets_identified"] == 1 and m["replicas_bit_identical"] is True
     movers = [v.mover for v in result.scenario.vehicles]
     # the commanded p2, before the clamp: in the box up to round-off (1e-12)
@@ -124,10 +124,10 @@ def test_quadrotor_target_detection_passes():
 
 
 def test_quadrotor_target_detection_separation_depends_on_the_seed():
-    """FINDING (kept as a test): the bundled seed 7 is one of the few that keep 0.5 m.  Over
-    the first 2.5 s (seed 1's minimum is at t = 1.5 s) seeds 1-4 keep 0.46, 0.75, 0.48 and
-    0.49 m: one in four meets the mission's 0.5 m; of seeds 1-8 three do (2, 6, 7), and seeds
-    5 and 8 come within 0.14 and 0.12 m.  The per-vehicle seeded mass/inertia errors decide it.
+    """FINDING (kept as a test): the start still depends on the seed.  Over the first 2.5 s
+    seeds 1-4 keep 0.60, 0.47, 0.65 and 0.70 m (the old mission, 3 m spread and 1 m spacing:
+    0.46, 0.75, 0.48, 0.49): the vehicles start level while the references converge, and
+    seed 2's mass/inertia errors and positions still cost 0.47 m at t = 1.9 s.
     """
     seps = []
     for seed in (1, 2, 3, 4):
@@ -135,5 +135,5 @@ def test_quadrotor_target_detection_separation_depends_on_the_seed():
         assert sc["metrics"]["saturation_violations"] == 0
         seps.append(sc["metrics"]["min_separation_m"])
     fraction = sum(s >= 0.5 for s in seps) / len(seps)
-    assert fraction >= 0.25, seps  # the fraction, not one chosen seed
-    assert min(seps) > 0.4, seps  # none of these four comes near a collision (0.46 m)
+    assert fraction >= 0.75, seps  # the fraction, not one chosen seed (old mission: 0.25)
+    assert min(seps) > 0.4, seps  # none of these four comes near a collision (0.47 m)
