@@ -13,31 +13,25 @@
 # fit within 0.5 m (spec §3.3), report when they are within 0.5 m, and the Master orders them
 # back to the team trajectory (10 s blend).
 # Seed robustness (issue 14; measured with benchmarks/seed_robustness.py): with the
-# dissertation's unlimited reference, a 3 m initial spread and the pair spacing lowered over
-# 2 s, this mission failed at about half of the seeds (seeds 1-8: 4 collisions, 0.35-0.40 m).
-# Two physical causes: (1) the start: four references converging from up to 3 m onto one
-# point ask more than the 8 N vehicles give (tracking errors 0.3-0.5 m in the first 2.5 s);
-# (2) the investigators' pair spacing (0.71 m) was reached 2 s after the order, while the pair
-# still manoeuvres 20 m across the cloud (reference separation 0.63-0.68 m, tracking errors
-# 0.15 m at 8-10 s).  Hence: references limited to accel_max = 2.5 m/s^2 (below the heaviest
-# vehicle's (8 N - drag) / 2.6 kg, see collision-two-groups-pointmass.yaml), the team placed
-# within 1.5 m of its first desired point (team.initial), and the pair spacing lowered over
-# the whole 8 s transit (ramp_s = blend_s), so it is tight only near the target.
-# Measured after (target-detection-pointmass, seeds 1-8): 1, 2, 3, 6, 7 pass (seed 3: 0.39 ->
-# 0.63 m, seed 5's start: 0.35 -> 0.63 m); 4 and 5 now fail the 0.5 m obstacle clearance and 8
-# both: the limited reference's obstacle term (10.8) is capped with the rest (the same limit
-# costs collision-two-groups-pointmass its clearance), and a start-up lag remains.
+# investigators' pair spacing lowered over 2 s, target-detection-pointmass failed at half of
+# seeds 1-8 (collisions, 0.35-0.40 m).  Physical cause at seed 3 (and the like): the pair
+# spacing (0.71 m) was reached 2 s after the order, while the pair still manoeuvred 20 m across
+# the cloud (reference separation 0.63-0.68 m, tracking errors 0.15 m at 8-10 s): 0.39 m.  The
+# pair now closes its spacing over the whole 8 s transit (ramp_s = blend_s), tight only near
+# the target: seed 3 keeps 0.65 m; seeds 1, 2, 3, 4, 6, 7 pass.  Not fixed: the start (seed 5:
+# 0.35 m at t = 2 s, seed 8: 0.16 m at 1.6 s with a 0.9 m tracking error): four references
+# converging from up to 3 m ask more than the 8 N vehicles give.  Tried and worse: references limited to 2.5 m/s^2 (the obstacle
+# term (10.8) is capped with the rest: seeds 4, 5, 8 lose the 0.5 m obstacle clearance) and
+# a 1.5 m initial spread (other seeds, 2 and 3, then lose 0.5 m at the start).
 name: target-detection-position-only
 description: target detection (Sec. 10.3.3) with point-mass vehicles that measure position only (Ch. 7 observer)
 duration_s: 45
 dt_ref: 0.01
 seed: 7
 observer: 1
-reference: {accel_max: 2.5}
 team:
   kind: pointmass
   perturbation: 0.3
-  initial: {spread_radius: 1.5, min_spacing: 1.0}
   options: {position_only: 1, position_quantum: 0.005, position_noise_std: 0.005}
   vehicles:
     - {id: 1, role: master}

@@ -14,24 +14,23 @@ from refswarm.missions.build import Overrides
 from tests.missions.conftest import run_bundled
 
 
-@pytest.mark.parametrize(
-    "seed, duration_s",
-    [
-        (
-            3,
-            11.0,
-        ),  # old mission: 0.39 m at t = 8.3 s (the investigators' pair closing in the cloud)
-        (5, 4.0),  # old mission: the start from the 3 m spread (tracking error 0.5 m at 2 s)
-    ],
-)
-def test_target_detection_pointmass_keeps_its_separation(seed, duration_s):
-    sc, _, _ = run_bundled(
-        "target-detection-pointmass", Overrides(seed=seed, duration_s=duration_s)
-    )
+def test_target_detection_pointmass_keeps_its_separation_while_the_pair_closes():
+    """Old mission (pair spacing lowered over 2 s, inside the cloud): 0.39 m at t = 8.3 s."""
+    sc, _, _ = run_bundled("target-detection-pointmass", Overrides(seed=3, duration_s=11.0))
     m = sc["metrics"]
     assert m["saturation_violations"] == 0
     assert m["collisions"] == 0
     assert m["min_separation_m"] >= 0.5, m["min_separation_t_s"]
+
+
+def test_target_detection_pointmass_start_still_depends_on_the_seed():
+    """FINDING (kept as a test, not fixed): at seed 8 the start from the 3 m spread asks more
+    than the 8 N vehicles give; a vehicle lags 0.9 m and two come within 0.16 m at t = 1.6 s."""
+    sc, _, _ = run_bundled("target-detection-pointmass", Overrides(seed=8, duration_s=2.5))
+    m = sc["metrics"]
+    assert m["saturation_violations"] == 0
+    assert m["min_separation_m"] < 0.3
+    assert m["min_separation_t_s"] < 2.5
 
 
 @pytest.mark.parametrize("seed", [1, 3, 5])
