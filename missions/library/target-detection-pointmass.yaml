@@ -19,6 +19,7 @@
 # converging from up to 3 m ask more than the 8 N vehicles give.  Tried and worse: references limited to 2.5 m/s^2 (the obstacle
 # term (10.8) is capped with the rest: seeds 4, 5, 8 lose the 0.5 m obstacle clearance) and
 # a 1.5 m initial spread (other seeds, 2 and 3, then lose 0.5 m at the start).
+# Seeds 1-32: 21 pass (before: 18); 8 of the 11 failures are the start (t = 1.6-3 s).
 name: target-detection-pointmass
 description: detect a target at 20 m, send the two closest, regroup (Sec. 10.3.3), point-mass vehicles
 duration_s: 45

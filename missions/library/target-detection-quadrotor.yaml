@@ -30,7 +30,7 @@
 #   its spacing over 8 s instead of 2 s, i.e. on the way rather than inside the cloud;
 # * the team placed within 1.5 m of its first desired point (team.initial, 3 m by default).
 # Measured after: seeds 1, 3, 5, 8 and the bundled 7 pass; 2 (0.47 m at t = 1.9 s) and 4
-# (obstacle clearance) do not.  What remains is mostly the start: the vehicles start level
+# (obstacle clearance) do not; seeds 1-15: 11 pass (before: 6).  What remains is mostly the start: the vehicles start level
 # while the references converge, a 0.2-0.4 m lag in the first 2 s; a reference that starts with zero
 # acceleration (jerk-limited start) would be the next step.  (Tried and worse: 1.3 m initial
 # spacing and a 14 s regroup; closing damping, which pushed the pair into the obstacles.)
