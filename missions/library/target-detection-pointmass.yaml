@@ -8,6 +8,18 @@
 # references are closest; they blend to the target (8 s), with beta/8 inside the pair so both
 # fit within 0.5 m (spec §3.3), report when they are within 0.5 m, and the Master orders them
 # back to the team trajectory (10 s blend).
+# Seed robustness (issue 14; measured with benchmarks/seed_robustness.py): with the
+# investigators' pair spacing lowered over 2 s, target-detection-pointmass failed at half of
+# seeds 1-8 (collisions, 0.35-0.40 m).  Physical cause at seed 3 (and the like): the pair
+# spacing (0.71 m) was reached 2 s after the order, while the pair still manoeuvred 20 m across
+# the cloud (reference separation 0.63-0.68 m, tracking errors 0.15 m at 8-10 s): 0.39 m.  The
+# pair now closes its spacing over the whole 8 s transit (ramp_s = blend_s), tight only near
+# the target: seed 3 keeps 0.65 m; seeds 1, 2, 3, 4, 6, 7 pass.  Not fixed: the start (seed 5:
+# 0.35 m at t = 2 s, seed 8: 0.16 m at 1.6 s with a 0.9 m tracking error): four references
+# converging from up to 3 m ask more than the 8 N vehicles give.  Tried and worse: references limited to 2.5 m/s^2 (the obstacle
+# term (10.8) is capped with the rest: seeds 4, 5, 8 lose the 0.5 m obstacle clearance) and
+# a 1.5 m initial spread (other seeds, 2 and 3, then lose 0.5 m at the start).
+# Seeds 1-32: 21 pass (before: 18); 8 of the 11 failures are the start (t = 1.6-3 s).
 name: target-detection-pointmass
 description: detect a target at 20 m, send the two closest, regroup (Sec. 10.3.3), point-mass vehicles
 duration_s: 45
@@ -36,7 +48,7 @@ tasks:
   - number: 2
     name: investigate
     actions:
-      - {vehicles: payload, trajectory: payload, blend_s: 8, pair_beta_scale: 0.125, ramp_s: 2}
+      - {vehicles: payload, trajectory: payload, blend_s: 8, pair_beta_scale: 0.125, ramp_s: 8}
   - number: 3
     name: regroup
     actions:
