@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from refswarm.agents.auv_tick import auv_tick
 from refswarm.agents.control.marine_indirect import IndirectAdaptive, IndirectGains
 from refswarm.agents.marine_loop import MarineLoop

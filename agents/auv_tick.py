@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from refswarm.agents.control.marine_common import DET_MIN, ED_MIN
 from refswarm.dynamics.compiled import export, kernel
 

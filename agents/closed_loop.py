@@ -11,6 +11,7 @@ from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
+
 from refswarm.dynamics.integrate import Trajectory, simulate
 
 

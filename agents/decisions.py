@@ -22,6 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from refswarm.comms.messages import (
     EVENT_TARGET_DETECTED,
     EVENT_TARGET_REACHED,

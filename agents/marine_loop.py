@@ -18,6 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+
 from refswarm.agents.control.marine_common import ReferenceParams
 from refswarm.dynamics.integrate import Trajectory, simulate
 from refswarm.dynamics.marine import MarineVehicle

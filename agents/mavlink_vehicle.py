@@ -43,6 +43,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
 from refswarm.agents.quadrotor_flight import FlyableQuadrotor, Setpoint, flyable_configuration
 from refswarm.agents.route_task import ROUTE_TASK
 from refswarm.comms.mavlink.endpoint import EndpointConfig, Target, VehicleEndpoint, VehicleState

@@ -18,6 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from refswarm.agents.route_task import ROUTE_TASK, apply_route
 from refswarm.comms.messages import Decision
 from refswarm.dynamics.team_reference import ReferenceParameters

@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from refswarm.agents.control.compensator_kernel import (
     compensator_core,
     theta_r_ok,

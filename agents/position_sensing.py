@@ -13,6 +13,7 @@ observer + estimator stays below about 40 rad/s (``h lambda < 0.4``).
 from __future__ import annotations
 
 import numpy as np
+
 from refswarm.agents.control.observers.aivsde import AivsdeGains
 from refswarm.agents.control.observers.prediction_observer import (
     MeasuredModel,

@@ -42,6 +42,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from refswarm.agents.control.position import PositionLoopGains, attitude_targets
 from refswarm.agents.control.quadrotor import (
     QuadrotorController,

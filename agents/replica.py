@@ -23,6 +23,7 @@ from __future__ import annotations
 import bisect
 
 import numpy as np
+
 from refswarm.agents.plan import MissionState, TeamPlan, apply_decision
 from refswarm.comms.messages import Decision, quantised_digest
 from refswarm.dynamics.team_reference import team_steps

@@ -23,6 +23,7 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
+
 from refswarm.comms.messages import Decision
 from refswarm.dynamics.trajectories import Blend, Offset, WaypointRoute
 

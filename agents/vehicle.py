@@ -23,6 +23,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+
 from refswarm.agents.decisions import (
     DecisionMaker,
     LocalEvent,

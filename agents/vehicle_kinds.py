@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
+
 from refswarm.agents.control.compensator import (
     AdaptiveCompensator,
     CompensatorDesign,

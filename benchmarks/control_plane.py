@@ -33,9 +33,10 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+from zenoh_team import generated_team  # noqa: E402
+
 from refswarm.missions.build import Overrides  # noqa: E402
 from refswarm.missions.launcher import LaunchOptions, run_processes  # noqa: E402
-from zenoh_team import generated_team  # noqa: E402
 
 
 @contextlib.contextmanager

@@ -21,6 +21,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
+
 import refswarm.agents.auv_kind  # noqa: E402,F401
 from refswarm.agents.vehicle_kinds import Setpoint, make_mover  # noqa: E402
 from refswarm.missions.reproduce.ch5_6 import indirect_loop  # noqa: E402

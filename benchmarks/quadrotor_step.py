@@ -29,6 +29,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
+
 from refswarm.agents.quadrotor_flight import FlyableQuadrotor, flyable_configuration  # noqa: E402
 from refswarm.dynamics.integrate import rk4_step  # noqa: E402
 from refswarm.dynamics.quadrotor import Quadrotor, QuadrotorParams, hover_state, perturbed  # noqa: E402

@@ -29,7 +29,6 @@ from refswarm.agents.plan import Action, TaskDef, TeamPlan  # noqa: E402
 from refswarm.agents.replica import Replica  # noqa: E402
 from refswarm.dynamics.team_reference import ReferenceParameters  # noqa: E402
 from refswarm.dynamics.trajectories import Sinusoid  # noqa: E402
-
 from tests.dynamics.team_reference_oracle import collision_force_loop  # noqa: E402
 
 

@@ -46,7 +46,6 @@ from refswarm.agents.replica import Replica  # noqa: E402
 from refswarm.missions.build import Overrides  # noqa: E402
 from refswarm.missions.launcher import LaunchOptions, run_processes  # noqa: E402
 from refswarm.missions.rundir import LIBRARY  # noqa: E402
-
 from tests.dynamics import team_reference_oracle as oracle  # noqa: E402
 from tests.missions.test_scale import ideal_team  # noqa: E402
 
@@ -112,7 +111,6 @@ def replica_rows(sizes) -> None:
 
 def kind_rows() -> None:
     from refswarm.agents.vehicle_kinds import Setpoint, make_mover
-
     from tests.agents.pointmass_oracle import OraclePointMassMover
 
     print("\n== 2. vehicle-kind ticks (CPU per tick; numpy path = the test oracle)")
@@ -162,7 +160,6 @@ def auv_mission_row(duration_s: float = 10.0) -> None:
     from refswarm.missions.build import build
     from refswarm.missions.loader import load
     from refswarm.missions.runner import run
-
     from tests.agents.auv_oracle import OracleAuvMover
 
     path = LIBRARY / "auv-target-detection.yaml"
@@ -184,6 +181,7 @@ def auv_mission_row(duration_s: float = 10.0) -> None:
 
 def ch2_rows() -> None:
     import ch2_closed_loop as C
+
     from refswarm.agents.closed_loop_kernel import run_spacecraft
     from refswarm.missions.reproduce.ch2_setups import spacecraft
 
@@ -301,8 +299,9 @@ def mission_rows(quick: bool) -> None:
 
 
 def latency_rows() -> None:
-    from refswarm.comms.zenoh_session import DELIVERY_ENV
     from zenoh_team import generated_team
+
+    from refswarm.comms.zenoh_session import DELIVERY_ENV
 
     print(
         "\n== 5. real-time decision latency (loopback, a decision every 0.25 s; sender's put to"

@@ -146,6 +146,7 @@ class ZenohBus:
         """``credentials``: a :class:`refswarm.comms.zenoh_security.Credentials` to present
         to a router that requires one; ``tls``: a ``transport.link.tls`` block."""
         import zenoh  # imported here: the in-process transport never needs it
+
         from refswarm.comms.zenoh_security import client_auth
 
         self._zenoh = zenoh

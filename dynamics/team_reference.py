@@ -36,6 +36,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from refswarm.dynamics.compiled import export, kernel
 from refswarm.dynamics.trajectory_kernel import eval_nodes, log_ramp_k, smoothstep5_k
 

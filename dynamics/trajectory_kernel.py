@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from refswarm.dynamics.compiled import kernel
 from refswarm.dynamics.trajectories import (
     Blend,

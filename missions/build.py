@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
 import refswarm.agents.auv_kind  # noqa: F401  (registers the "auv" vehicle kind)
 from refswarm.agents.decisions import AUTO_LEAD, EVENTS, DecisionMaker, EventRule, TimedRule
 from refswarm.agents.plan import Action, TaskDef, TeamPlan

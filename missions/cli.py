@@ -108,9 +108,8 @@ def loss_arg(text: str) -> str:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from refswarm.missions.reproduce.registry import examples
-
     from refswarm.api import reproduce as api_reproduce
+    from refswarm.missions.reproduce.registry import examples
 
     table = examples()
     if args.list or not args.name:
@@ -679,9 +678,8 @@ def _cmd_reproduce_all(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from refswarm.missions.mavlink_run import add_run_arguments, add_vehicle_arguments
-
     from refswarm import __version__
+    from refswarm.missions.mavlink_run import add_run_arguments, add_vehicle_arguments
 
     parser = Parser(
         prog="refswarm",

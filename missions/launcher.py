@@ -70,6 +70,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
+
 from refswarm.comms.transport import TrafficStats
 from refswarm.missions.build import Overrides, build
 from refswarm.missions.lifetime import BEAT_S, PARENT_ENV, death_signal_preexec, start_timeout

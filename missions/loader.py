@@ -20,6 +20,7 @@ from pathlib import Path
 
 import yaml
 from pydantic import ValidationError
+
 from refswarm.missions.schema import Mission
 
 #: Largest mission file read, bytes (the bundled ones are below 8 KiB).

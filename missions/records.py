@@ -14,6 +14,7 @@ from dataclasses import asdict
 from types import SimpleNamespace
 
 import numpy as np
+
 from refswarm.agents.vehicle import ApplyRecord
 from refswarm.comms.messages import Decision, Route
 from refswarm.comms.reliable import ChannelCounters

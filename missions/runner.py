@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from refswarm.dynamics.compiled import kernel
 from refswarm.missions.build import Scenario
 

@@ -14,6 +14,7 @@ import math
 import re
 
 import numpy as np
+
 from refswarm.agents.replica import Replica
 from refswarm.comms.messages import state_message_size
 from refswarm.missions.runner import RunResult

@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+
 from refswarm.missions.runner import RunResult
 
 # array name -> CSV column prefix (one column per axis)

@@ -45,6 +45,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from refswarm.missions.lifetime import (
     BEAT_S,
     PARENT_ENV,

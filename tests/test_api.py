@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+import refswarm
 from refswarm.missions.cli import main
 from refswarm.missions.rundir import LIBRARY
 from refswarm.missions.scoring import WALL_CLOCK_KEYS
-
-import refswarm
 
 # formation-delay, shortened past its t = 15 s decision so that a delayed decision is replayed
 DURATION = 22.0

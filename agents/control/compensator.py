@@ -28,6 +28,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from refswarm.agents.control.compensator_kernel import compensator_rates, pack_constants
 from refswarm.agents.control.derivative_estimator import DerivativeEstimatorGains, estimator_rates
 from refswarm.agents.control.design import (

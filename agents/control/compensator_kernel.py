@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from refswarm.dynamics.compiled import export, kernel
 
 VARIANT_CODES = {"V0": 0, "V1": 1, "V2": 2}

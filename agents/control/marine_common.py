@@ -27,6 +27,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from refswarm.agents.control.saturation import clip_amplitude, reshape_reference
 from refswarm.dynamics.integrate import SimulationDiverged
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from refswarm.agents.control.marine_common import ReferenceParams, geometry, inv2, phi2, saturate
 from refswarm.dynamics.marine import MarineParams, phi1_list, theta1_star, theta2v_star
 

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from operator import mul
 
 import numpy as np
+
 from refswarm.agents.control.marine_common import (
     ReferenceParams,
     geometry,

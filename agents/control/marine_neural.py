@@ -28,6 +28,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+
 from refswarm.dynamics.integrate import Trajectory, simulate
 from refswarm.dynamics.marine import FullyActuatedVehicle, phi1
 

@@ -37,6 +37,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from refswarm.dynamics.integrate import SimulationDiverged
 from refswarm.dynamics.quadrotor import LAMBDA, QuadrotorParams
 

@@ -9,6 +9,7 @@ dynamic compensator of Theorem 2.3.1 extends; it does not handle saturation.
 from __future__ import annotations
 
 import numpy as np
+
 from refswarm.agents.control.compensator import (
     CompensatorDesign,
     CompensatorInitial,

@@ -12,6 +12,7 @@ from functools import cache
 from pathlib import Path
 
 import numpy as np
+
 from refswarm.agents.control.compensator import lyapunov
 from refswarm.agents.control.saturation import clip_amplitude, rk4_overshoot_bound
 from refswarm.dynamics.integrate import Trajectory

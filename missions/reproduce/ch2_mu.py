@@ -20,6 +20,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from refswarm.agents.control.mu_modification import (
     MuModController,
     MuModDesign,

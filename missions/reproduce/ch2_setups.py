@@ -9,6 +9,7 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
+
 from refswarm.agents.closed_loop import ClosedLoop
 from refswarm.agents.control.compensator import (
     AdaptiveCompensator,

@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from refswarm.agents.control.quadrotor import theta_star
 from refswarm.agents.quadrotor_flight import FlyableQuadrotor, Setpoint, flyable_configuration
 from refswarm.dynamics.integrate import simulate

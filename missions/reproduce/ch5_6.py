@@ -24,6 +24,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+
 from refswarm.agents.control.marine_direct import (
     Chapter5Law,
     DirectAdaptive,

@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from refswarm.agents.control.observers.riccati import riccati_like
 from refswarm.missions.reproduce import ch7_9_setups as S
 from refswarm.missions.reproduce.output import columns_of, figure, write_csv, write_metrics

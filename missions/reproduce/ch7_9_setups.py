@@ -14,6 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+
 from refswarm.agents.control.observers.aivsde import AivsdeGains
 from refswarm.agents.control.observers.output_feedback import (
     ControlledModel,

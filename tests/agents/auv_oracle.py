@@ -4,6 +4,7 @@ kept only as the test oracle of :mod:`refswarm.agents.auv_tick`."""
 from __future__ import annotations
 
 import numpy as np
+
 from refswarm.agents.auv_kind import TAU_TOL, AuvMover
 from refswarm.agents.vehicle_kinds import Setpoint
 from refswarm.dynamics.integrate import rk4_step

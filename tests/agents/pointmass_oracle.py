@@ -8,10 +8,10 @@ by the numpy oracle of its right-hand side (``compensator_oracle.evaluate``).
 from __future__ import annotations
 
 import numpy as np
+
 from refswarm.agents.control.design import desired_reference_input
 from refswarm.agents.control.saturation import rk4_overshoot_bound
 from refswarm.agents.vehicle_kinds import PointMassMover, Setpoint
-
 from tests.agents.control.compensator_oracle import evaluate as _evaluate
 
 

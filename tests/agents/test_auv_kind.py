@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+
 import refswarm.agents.auv_kind  # noqa: F401  (registers "auv")
 from refswarm.agents.auv_kind import TAU_TOL, AuvMover
 from refswarm.agents.vehicle_kinds import Setpoint, make_mover

@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
+
 from refswarm.agents.auv_kind import AuvMover
 from refswarm.agents.vehicle_kinds import Setpoint
-
 from tests.agents.auv_oracle import OracleAuvMover
 
 CASES = {

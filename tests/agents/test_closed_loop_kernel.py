@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
+
 from refswarm.agents.closed_loop_kernel import run_spacecraft
 from refswarm.missions.reproduce import ch2_setups as setups
-
 from tests.agents.control.compensator_oracle import evaluate as oracle_evaluate
 
 

@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-from refswarm.agents.vehicle_kinds import PointMassMover, Setpoint
 
+from refswarm.agents.vehicle_kinds import PointMassMover, Setpoint
 from tests.agents.pointmass_oracle import OraclePointMassMover
 
 CASES = {

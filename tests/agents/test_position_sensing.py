@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+
 from refswarm.agents.vehicle_kinds import Setpoint, make_mover
 
 

@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
+
 from refswarm.agents.replica import DUPLICATE, PENDING, REPLAYED, STALE, Replica
 from refswarm.comms.messages import Decision
-
 from tests.dynamics.test_team_reference import _plan
 
 

@@ -1,6 +1,7 @@
 """The route task: a ground station's mission for the team, applied identically by every replica."""
 
 import numpy as np
+
 from refswarm.agents.plan import Action, TaskDef, TeamPlan
 from refswarm.agents.replica import PENDING, REPLAYED, Replica
 from refswarm.agents.route_task import ROUTE_TASK, formation

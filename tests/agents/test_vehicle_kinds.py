@@ -9,6 +9,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+
 from refswarm.agents.control.saturation import rk4_overshoot_bound
 from refswarm.agents.vehicle_kinds import (
     VEHICLE_KINDS,

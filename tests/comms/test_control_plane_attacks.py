@@ -24,6 +24,7 @@ import pytest
 import zenoh  # noqa: E402,F401  (a hard dependency: a broken install fails, never skips)
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from refswarm.comms.zenoh_security import credentials  # noqa: E402
 from refswarm.comms.zenoh_session import EmbeddedRouter, ZenohBus  # noqa: E402
 from refswarm.comms.zenoh_transport import FRAME_BYTES, make_frame  # noqa: E402
@@ -31,7 +32,6 @@ from refswarm.missions.build import Overrides  # noqa: E402
 from refswarm.missions.loader import dump_yaml  # noqa: E402
 from refswarm.missions.rundir import LIBRARY  # noqa: E402
 from refswarm.missions.wire import ControlReceiver, ControlSender, pack, wire_key  # noqa: E402
-
 from tests.missions.zenoh_helpers import (  # noqa: E402
     REJECTED,
     alive,

@@ -1,6 +1,7 @@
 """Link impairment: delay, jitter, Bernoulli and Gilbert-Elliott loss, seeded."""
 
 import numpy as np
+
 from refswarm.comms.link import LinkModel, LinkParameters, LinkState, LossModel
 
 

@@ -11,6 +11,7 @@ import socket
 
 import numpy as np
 import pytest
+
 from refswarm.comms.mavlink.endpoint import EndpointConfig, Target, VehicleEndpoint, VehicleState
 from refswarm.comms.mavlink.protocol import (
     MASK_ACCELERATION,

@@ -14,8 +14,9 @@ import sys
 import threading
 import time
 
-from refswarm.comms.mavlink.parameters import PARAMETERS
 from udp_helpers import free_udp_port, mavproxy_script
+
+from refswarm.comms.mavlink.parameters import PARAMETERS
 
 WPL = """QGC WPL 110
 0\t1\t0\t16\t0\t0\t0\t0\t47.397742\t8.545594\t488.0\t1

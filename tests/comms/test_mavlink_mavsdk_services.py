@@ -28,9 +28,10 @@ from mavsdk.asyncio.plugins.mission import MissionAsync, MissionItem, MissionPla
 from mavsdk.asyncio.plugins.offboard import OffboardAsync, VelocityBodyYawspeed  # noqa: E402
 from mavsdk.asyncio.plugins.param import ParamAsync  # noqa: E402
 from mavsdk.asyncio.plugins.telemetry import FlightMode, LandedState, TelemetryAsync  # noqa: E402
+from udp_helpers import first_item, free_udp_port  # noqa: E402
+
 from refswarm.comms.mavlink.geodesy import to_global  # noqa: E402
 from refswarm.comms.mavlink.parameters import PARAMETERS  # noqa: E402
-from udp_helpers import first_item, free_udp_port  # noqa: E402
 
 HOME = (47.397742, 8.545594, 488.0)
 

@@ -6,6 +6,7 @@ import json
 import math
 
 import pytest
+
 from refswarm.comms.mavlink.missions import MissionItem, MissionProtocol, PlanFileError, load_plan
 from refswarm.comms.mavlink.protocol import mavlink, new_mav
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import pytest
+
 from refswarm.comms.mavlink.commands import Command, CommandHandler
 from refswarm.comms.mavlink.geodesy import to_global
 from refswarm.comms.mavlink.missions import MissionItem, MissionProtocol

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
+
 from refswarm.comms.mavlink.parameters import (
     INT32,
     PARAMETERS,

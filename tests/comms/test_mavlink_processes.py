@@ -13,6 +13,8 @@ import time
 from pathlib import Path
 
 import pytest
+from udp_helpers import ROOT, free_udp_block, free_udp_port, installed_script, mavproxy_script
+
 from refswarm.comms.mavlink.protocol import (
     MASK_POSITION,
     DatagramParser,
@@ -22,7 +24,6 @@ from refswarm.comms.mavlink.protocol import (
     pack,
     signing_key,
 )
-from udp_helpers import ROOT, free_udp_block, free_udp_port, installed_script, mavproxy_script
 
 
 class Client:

@@ -12,11 +12,12 @@ import math
 import random
 
 import pytest
+from test_mavlink_endpoint import HOVER, TEAM, Client
+
 from refswarm.comms.mavlink.endpoint import EndpointConfig, VehicleEndpoint
 from refswarm.comms.mavlink.geodesy import to_global
 from refswarm.comms.mavlink.protocol import MASK_POSITION, mavlink
 from refswarm.comms.mavlink.telemetry import DEFAULT_RATES
-from test_mavlink_endpoint import HOVER, TEAM, Client
 
 M = mavlink
 HOME = (47.397742, 8.545594, 488.0)

@@ -13,9 +13,10 @@ import math
 import socket
 import time
 
+from udp_helpers import free_udp_port
+
 from refswarm.comms.mavlink.parameters import PARAMETERS
 from refswarm.comms.mavlink.protocol import DatagramParser, mavlink, new_mav, pack
-from udp_helpers import free_udp_port
 
 M = mavlink
 QGC_COMMAND_TIMEOUT = 3.0  # QGC's MAV_CMD ack timeout before a retry [s]

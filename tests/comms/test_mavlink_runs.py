@@ -24,7 +24,6 @@ import time
 from pathlib import Path
 
 import pytest
-from refswarm.comms.mavlink.protocol import DatagramParser, new_mav
 from udp_helpers import (  # noqa: E402
     MAVPROXY_INSTALL,
     ROOT,
@@ -34,6 +33,8 @@ from udp_helpers import (  # noqa: E402
     mavproxy_script,
     mavsdk_module,
 )
+
+from refswarm.comms.mavlink.protocol import DatagramParser, new_mav
 
 MISSION = "quadrotor-formation"
 

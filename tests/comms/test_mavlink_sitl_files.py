@@ -9,9 +9,10 @@ import subprocess
 import sys
 
 import pytest
-from refswarm.comms.mavlink.protocol import mavlink
 from test_mavlink_qgc_handshake import QGC_MISSION_TIMEOUT, QGC_PARAM_TIMEOUT, Gcs
 from udp_helpers import ROOT, free_udp_port
+
+from refswarm.comms.mavlink.protocol import mavlink
 
 M = mavlink
 LAT, LON = 47.3977, 8.5456

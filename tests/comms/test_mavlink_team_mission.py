@@ -34,9 +34,10 @@ import time
 from pathlib import Path
 
 import pytest
+from udp_helpers import ROOT, first_item, free_udp_block, free_udp_port, mavsdk_module
+
 from refswarm.comms.mavlink.geodesy import to_global
 from refswarm.comms.mavlink.protocol import DatagramParser, mavlink, new_mav, pack
-from udp_helpers import ROOT, first_item, free_udp_block, free_udp_port, mavsdk_module
 
 M = mavlink
 HOME = (47.397742, 8.545594, 488.0)  # the mission's home

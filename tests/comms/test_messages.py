@@ -4,6 +4,7 @@ import struct
 
 import numpy as np
 import pytest
+
 from refswarm.comms.inproc import InProcTransport
 from refswarm.comms.link import LinkModel, LinkParameters, LossModel
 from refswarm.comms.messages import (

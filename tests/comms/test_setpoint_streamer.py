@@ -11,10 +11,11 @@ import threading
 import time
 
 import pytest
+from udp_helpers import ROOT
+
 from refswarm.comms.mavlink.endpoint import Target
 from refswarm.comms.mavlink.protocol import DatagramParser, new_mav, pack
 from refswarm.comms.setpoint_streamer import SetpointLink, SetpointStreamer
-from udp_helpers import ROOT
 
 
 def test_rate_is_never_below_20_hz_and_px4_prestream_exceeds_1_s():

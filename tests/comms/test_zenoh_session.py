@@ -10,6 +10,7 @@ import time
 
 import pytest
 import zenoh  # noqa: F401  (a hard dependency: a broken install fails, never skips)
+
 from refswarm.comms.zenoh_session import EmbeddedRouter, ZenohBus, session_config
 
 
@@ -199,7 +200,6 @@ def test_mutual_tls_delivers_and_refuses_sessions_without_a_certificate(tmp_path
         tls_from_env,
     )
     from refswarm.comms.zenoh_session import free_tcp_endpoint
-
     from tests.comms.tls_helpers import make_certificates
 
     d = make_certificates(tmp_path)

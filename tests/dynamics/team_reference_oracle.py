@@ -7,8 +7,9 @@ by a run: the tests compare the kernels against it, the benchmarks time it as th
 from __future__ import annotations
 
 import numpy as np
-from refswarm.dynamics.team_reference import ReferenceParameters
 from scipy.spatial.distance import pdist
+
+from refswarm.dynamics.team_reference import ReferenceParameters
 
 #: Distance floor of the force evaluation (docs/ch10-cooperative.md §2.4): only prevents division by zero.
 D_FLOOR = 1e-3

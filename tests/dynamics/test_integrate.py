@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from refswarm.dynamics.integrate import SimulationDiverged, rk4_step, simulate
 
 

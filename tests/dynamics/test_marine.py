@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+
 from refswarm.dynamics.integrate import simulate
 from refswarm.dynamics.marine import (
     MarineParams,

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from refswarm.dynamics.integrate import simulate
 from refswarm.dynamics.measurement import ENCODER_STEP, Sampler, SmoothingFilter, quantise
 

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from refswarm.dynamics.integrate import rk4_step
 from refswarm.dynamics.quadrotor import (
     J1,

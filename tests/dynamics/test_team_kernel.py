@@ -4,6 +4,7 @@ obstacles in range, per-pair beta, acceleration/speed limits and closing damping
 
 import numpy as np
 import pytest
+
 from refswarm.agents.plan import TeamPlan
 from refswarm.agents.replica import Replica
 from refswarm.dynamics.team_reference import (
@@ -14,7 +15,6 @@ from refswarm.dynamics.team_reference import (
     team_acceleration,
 )
 from refswarm.dynamics.trajectories import Blend, Line, Sinusoid
-
 from tests.dynamics import team_reference_oracle as oracle
 
 REL = 1e-12

@@ -3,6 +3,7 @@ symmetry, cut-offs, ramps."""
 
 import numpy as np
 import pytest
+
 from refswarm.agents.plan import Action, TaskDef, TeamPlan
 from refswarm.agents.replica import Replica
 from refswarm.comms.messages import Decision
@@ -14,7 +15,6 @@ from refswarm.dynamics.team_reference import (
     phi,
 )
 from refswarm.dynamics.trajectories import Line
-
 from tests.dynamics.team_reference_oracle import collision_force_loop
 
 

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+
 from refswarm.agents.plan import Action, TaskDef, TeamPlan
 from refswarm.agents.replica import Replica
 from refswarm.comms.messages import Decision
@@ -145,7 +146,6 @@ def test_pair_scaled_beta_ramp_follows_the_oracle():
     """beta scaled inside a subset, ramped (exp/log in the kernel) and then constant: replica
     steps against the oracle's, whose beta comes from :meth:`MissionState.beta` (numpy)."""
     from refswarm.agents.plan import apply_decision
-
     from tests.dynamics import team_reference_oracle as oracle
 
     for dim in (2, 3):

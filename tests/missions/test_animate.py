@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 from PIL import Image
+
 from refswarm.missions.animate import caption, find_ffmpeg, load_run
 from refswarm.missions.cli import main
 

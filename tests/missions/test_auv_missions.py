@@ -3,7 +3,6 @@ vehicles, ~1-2 min each) are measured with ``refswarm run``; here the first 30 s
 target-detection mission (formation, detection and the decision to investigate)."""
 
 from refswarm.missions.build import Overrides
-
 from tests.missions.conftest import run_bundled
 
 

@@ -15,6 +15,7 @@ import tracemalloc
 from pathlib import Path
 
 import pytest
+
 from refswarm.missions.cli import main
 
 MAX_BYTES = 1 << 20  # refswarm.missions.loader.MAX_BYTES
@@ -601,6 +602,7 @@ def test_runtime_failure_in_vehicle_processes_exits_1_with_the_reason(capsys, tm
 
 def test_a_diverging_state_stops_the_run_with_the_vehicle_named(monkeypatch):
     import numpy as np
+
     from refswarm.missions.build import VehicleFailure, build
     from refswarm.missions.loader import parse
     from refswarm.missions.runner import run

@@ -64,7 +64,6 @@ def test_the_catch_up_works_over_zenoh_as_in_process(tmp_path):
     results, bit for bit (the wall-clock metrics aside)."""
     from refswarm.missions.launcher import LaunchOptions, run_processes
     from refswarm.missions.loader import dump_yaml
-
     from tests.missions.zenoh_helpers import strip, vehicle_processes
 
     cut = PartitionSpec(from_s=10.0, to_s=30.0, a=[1, 2, 3], b=[4])

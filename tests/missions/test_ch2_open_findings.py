@@ -34,6 +34,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+
 from refswarm.agents.control.compensator import AdaptiveCompensator, CompensatorInitial
 from refswarm.missions.reproduce import ch2_setups as S
 from refswarm.missions.reproduce.ch2 import simulate, spacecraft_run

@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 import pytest
+
 from refswarm.missions.reproduce import ch3
 from refswarm.missions.reproduce.registry import CHAPTER_MODULES
 

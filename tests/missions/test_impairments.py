@@ -6,6 +6,7 @@ Lockstep, in process, seeded; seeds the bundled missions do not use.
 from pathlib import Path
 
 import pytest
+
 from refswarm.missions.build import Overrides, build
 from refswarm.missions.loader import load
 from refswarm.missions.runner import run

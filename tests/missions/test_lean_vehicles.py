@@ -10,9 +10,9 @@ import sys
 import numpy as np
 import pytest
 import yaml
+
 from refswarm.missions.launcher import prepare_designs
 from refswarm.missions.loader import load
-
 from tests.missions.test_scale import ideal_team
 
 KINDS = {

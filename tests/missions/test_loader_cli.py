@@ -7,6 +7,7 @@ from pathlib import Path
 
 import jsonschema
 import pytest
+
 from refswarm.missions.build import build
 from refswarm.missions.cli import main
 from refswarm.missions.loader import MissionError, parse, read_yaml

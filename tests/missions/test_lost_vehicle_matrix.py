@@ -7,6 +7,7 @@ Bundled seed 7, lossless 0.5 s link: vehicle 3 reports the target at 3.55 s, the
 from pathlib import Path
 
 import pytest
+
 from refswarm.missions.build import build
 from refswarm.missions.loader import load
 from refswarm.missions.runner import run

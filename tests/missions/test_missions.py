@@ -4,10 +4,10 @@ import json
 
 import numpy as np
 import pytest
+
 from refswarm.comms.messages import Codec, Decision
 from refswarm.missions.build import Overrides
 from refswarm.missions.scoring import METRIC_KEYS, WALL_CLOCK_KEYS
-
 from tests.missions.conftest import run_bundled
 
 IDEAL = [

@@ -6,6 +6,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+
 from refswarm.missions.runner import Monitor, _truth_kernel, observe
 
 

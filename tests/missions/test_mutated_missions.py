@@ -19,6 +19,7 @@ from pathlib import Path
 import yaml
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
+
 from refswarm.missions.cli import main
 from refswarm.missions.rundir import LIBRARY
 

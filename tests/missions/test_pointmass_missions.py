@@ -1,8 +1,8 @@
 """Point-mass variants: Theorem 2.4.1 vehicles tracking their own team references."""
 
 import pytest
-from refswarm.missions.build import Overrides
 
+from refswarm.missions.build import Overrides
 from tests.missions.conftest import run_bundled
 
 #: tracking RMS measured on the bundled runs (the bound is 2x: a change that doubles it fails)
@@ -52,6 +52,7 @@ def test_two_groups_pointmass_finding():
     assert m["min_separation_m"] < 0.5
     assert m["saturation_violations"] == 0 and m["replicas_bit_identical"] is True
     import numpy as np
+
     from refswarm.missions.scoring import canonical
 
     canon, _ = canonical(result)
@@ -75,6 +76,7 @@ def test_two_groups_pointmass_limited_reference_passes():
     assert m["tracking_rms_m"] <= 0.05  # measured 0.016: the limited reference is flyable
     assert m["min_separation_m"] >= 0.8  # measured 0.91
     import numpy as np
+
     from refswarm.missions.scoring import canonical
 
     canon, _ = canonical(result)

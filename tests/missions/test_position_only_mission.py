@@ -9,7 +9,6 @@ criterion (``refswarm run target-detection-position-only``: tracking RMS 0.060 m
 from __future__ import annotations
 
 from refswarm.missions.build import Overrides
-
 from tests.missions.conftest import run_bundled
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 
 import yaml
+
 from refswarm.missions.pytest_plugin import parse_seeds, split_seeds
 from refswarm.missions.rundir import LIBRARY
 

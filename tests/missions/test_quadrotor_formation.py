@@ -4,8 +4,8 @@ in-process (the full 600 s run is what ``--realtime --mavlink`` shows a user).""
 from __future__ import annotations
 
 import numpy as np
-from refswarm.missions.build import Overrides
 
+from refswarm.missions.build import Overrides
 from tests.missions.conftest import run_bundled
 
 

@@ -5,6 +5,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+
 import refswarm.agents.control.compensator as compensator
 from refswarm.agents.control.saturation import rk4_overshoot_bound
 from refswarm.missions.reproduce import ch2_setups as setups

@@ -13,6 +13,7 @@ import math
 import struct
 
 import pytest
+
 from refswarm.missions.reproduce import ch7_9
 from refswarm.missions.reproduce.registry import examples, reproduce
 

@@ -5,6 +5,7 @@ import csv
 import json
 
 import pytest
+
 from refswarm.missions.reproduce.registry import examples, reproduce
 
 EXPECTED_COLUMNS = {

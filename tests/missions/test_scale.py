@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 import yaml
 import zenoh  # noqa: E402,F401  (a hard dependency: a broken install fails, never skips)
+
 from refswarm.missions.launcher import LaunchOptions, run_processes, start_timeout  # noqa: E402
 from refswarm.missions.scoring import score  # noqa: E402
-
 from tests.missions.test_zenoh_runs import vehicle_processes  # noqa: E402
 
 N = 64

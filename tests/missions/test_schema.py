@@ -4,6 +4,7 @@ import json
 
 import jsonschema
 import pytest
+
 from refswarm.missions.cli import main
 from refswarm.missions.loader import MissionError, parse, read_yaml
 from refswarm.missions.rundir import bundled

@@ -9,8 +9,8 @@ missions lost their separation, over the first seconds only (test time).
 from __future__ import annotations
 
 import pytest
-from refswarm.missions.build import Overrides
 
+from refswarm.missions.build import Overrides
 from tests.missions.conftest import run_bundled
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+
 from refswarm.missions.run_once import Impairments, run_once
 from refswarm.missions.rundir import LIBRARY
 from refswarm.missions.sweep import (

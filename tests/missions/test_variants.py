@@ -1,6 +1,7 @@
 """Smaller scenarios: vehicle loss and re-forming (docs/ch10-cooperative.md §3.4), 3-D teams, replica checksums."""
 
 import numpy as np
+
 from refswarm.missions.build import build
 from refswarm.missions.loader import parse
 from refswarm.missions.runner import run

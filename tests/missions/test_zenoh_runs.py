@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zenoh  # noqa: F401  (a hard dependency: a broken install fails, never skips)
+
 from refswarm.comms.messages import Codec, Decision
 from refswarm.comms.zenoh_session import ZenohBus
 from refswarm.comms.zenoh_transport import make_frame
@@ -23,7 +24,6 @@ from refswarm.missions.build import Overrides
 from refswarm.missions.launcher import LaunchError
 from refswarm.missions.rundir import LIBRARY, bundled
 from refswarm.missions.scoring import score
-
 from tests.missions.conftest import run_bundled
 from tests.missions.zenoh_helpers import (
     ROOT,
@@ -443,7 +443,6 @@ def test_a_mission_over_mutual_tls_with_the_runs_credentials(tmp_path, monkeypat
     as the run's user/password; the team runs as over TCP."""
     from refswarm.comms.zenoh_security import TLS_CA_ENV, TLS_CERT_ENV, TLS_KEY_ENV
     from refswarm.comms.zenoh_session import free_tcp_endpoint
-
     from tests.comms.tls_helpers import make_certificates
 
     d = make_certificates(tmp_path / "tls")

@@ -16,6 +16,7 @@ the general implementation (and the oracle of this specialisation in the tests).
 from __future__ import annotations
 
 import numpy as np
+
 from refswarm.dynamics.compiled import kernel
 
 #: number of scalar gains after the five dim x dim matrices of :func:`pack_observer`

@@ -19,6 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from refswarm.agents.control.observers.aivsde import Aivsde, AivsdeGains
 from refswarm.agents.control.observers.prediction_observer import (
     MeasuredModel,

@@ -18,6 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from refswarm.agents.control.observers.aivsde import Aivsde, AivsdeGains
 from refswarm.agents.control.observers.output_feedback import Reference, TrackingDesign
 from refswarm.agents.control.observers.prediction_observer import _square

@@ -16,6 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from refswarm.agents.control.observers.aivsde import Aivsde, AivsdeGains
 from refswarm.agents.control.observers.riccati import bound_lambda, riccati_like
 

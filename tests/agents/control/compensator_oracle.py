@@ -7,6 +7,7 @@ test oracle of the compiled kernel :mod:`refswarm.agents.control.compensator_ker
 from __future__ import annotations
 
 import numpy as np
+
 from refswarm.agents.control.derivative_estimator import estimator_rates
 from refswarm.agents.control.saturation import sigma_star
 

@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+
 from refswarm.agents.control.observers.aivsde import Aivsde, AivsdeGains
 from refswarm.dynamics.integrate import simulate
 

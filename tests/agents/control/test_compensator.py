@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from refswarm.agents.control.compensator import ThetaRSingular
 from refswarm.missions.reproduce import ch2_setups as setups
 from refswarm.missions.reproduce.ch2 import lienard_run

@@ -2,10 +2,10 @@
 
 import numpy as np
 import pytest
+
 from refswarm.agents.control.compensator import AdaptiveCompensator, CompensatorLimits
 from refswarm.agents.vehicle_kinds import PointMassMover
 from refswarm.missions.reproduce import ch2_setups as setups
-
 from tests.agents.control.compensator_oracle import evaluate as oracle_evaluate
 
 RNG = np.random.default_rng(12)

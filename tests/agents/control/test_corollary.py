@@ -2,6 +2,7 @@
 combined with the Theorem 2.4.1 limits (an extension the dissertation does not state)."""
 
 import numpy as np
+
 from refswarm.agents.control.derivative_estimator import DerivativeEstimatorGains, estimator_rates
 from refswarm.missions.reproduce import ch2_setups as setups
 from refswarm.missions.reproduce.ch2 import run_metrics, simulate

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from refswarm.agents.control.compensator import (
     AdaptiveCompensator,
     CompensatorDesign,

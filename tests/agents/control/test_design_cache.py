@@ -2,6 +2,7 @@
 solved again (the launcher fills it; the vehicles only read)."""
 
 import numpy as np
+
 from refswarm.agents.control.design import lqr_gain
 from refswarm.agents.control.design_cache import DESIGNS_ENV
 from refswarm.agents.control.observers.riccati import riccati_like

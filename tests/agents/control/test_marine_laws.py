@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 import pytest
+
 from refswarm.agents.control.marine_common import ReferenceParams, geometry, phi2
 from refswarm.agents.marine_loop import CirclePath
 from refswarm.dynamics.marine import MarineVehicle, squid2

@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+
 from refswarm.agents.control.marine_neural import NeuralGains, NeuralMRAC, run_neural
 from refswarm.dynamics.marine import FullyActuatedVehicle, l_matrix, mass_matrix, squid2
 

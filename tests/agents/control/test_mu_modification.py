@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+
 from refswarm.agents.control.mu_modification import (
     MuModController,
     MuModInitial,

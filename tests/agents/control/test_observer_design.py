@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from scipy.optimize import minimize
+
 from refswarm.agents.control.observers.output_feedback import TrackingDesign
 from refswarm.agents.control.observers.riccati import (
     RiccatiError,
@@ -17,7 +19,6 @@ from refswarm.agents.control.observers.riccati import (
 from refswarm.dynamics import helicopter3dof as heli
 from refswarm.dynamics.nonaffine_examples import Oscillator, ThreeStateInput
 from refswarm.missions.reproduce import ch7_9_setups as S
-from scipy.optimize import minimize
 
 # (A, Sigma, Q) -> (P_min, P_max): every "Computed" entry of spec section 5 (AC-5).
 TABLE = [

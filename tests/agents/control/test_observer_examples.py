@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.linalg import expm
+
 from refswarm.dynamics.integrate import simulate
 from refswarm.dynamics.nonaffine_examples import ThreeState
 from refswarm.missions.reproduce import ch7_9_setups as S
-from scipy.linalg import expm
 
 R2D = 180.0 / np.pi
 

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from refswarm.missions.reproduce import ch7_9_setups as S
 from scipy.linalg import expm
+
+from refswarm.missions.reproduce import ch7_9_setups as S
 
 
 def _fd(t, a):

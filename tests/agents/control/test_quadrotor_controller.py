@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from scipy.linalg import expm
+
 from refswarm.agents.control.quadrotor import (
     PI,
     QuadrotorController,
@@ -17,7 +19,6 @@ from refswarm.agents.control.quadrotor import (
 )
 from refswarm.dynamics.quadrotor import Quadrotor, QuadrotorParams
 from refswarm.missions.reproduce.ch3_setups import desired
-from scipy.linalg import expm
 
 
 @pytest.mark.parametrize("conv,ksz", [("L", 0.1), ("P", -0.1)])
@@ -225,8 +226,9 @@ def test_conventions_give_the_same_attitude_scenario_a():
 
 def test_scenario_b_with_perturbed_initial_estimates():
     """Theta(0) = (0.8 Theta_1^*, 1.2 Theta_2^*): docs/ch03-quadrotor.md §5.4 observed 0.086 deg / 0.037 m."""
-    from refswarm.missions.reproduce.ch3_setups import example_loop
     from scipy.integrate import solve_ivp
+
+    from refswarm.missions.reproduce.ch3_setups import example_loop
 
     loop = example_loop(True, theta_scale=(0.8, 1.2))
     t = np.linspace(0.0, 3.0, 301)
@@ -251,8 +253,9 @@ def test_scenario_b_estimates_bounded_over_60_s():
     Section 3.4 example (Scenario B, RK45) the estimates drift slowly and stay bounded, and the
     tracking errors stay at their 10 s level.  (Fixed-step RK4 at 1 ms diverges at t = 14 s
     here: the adaptive mode stiffens slowly; RK45's work per second grows about 35 % in 60 s.)"""
-    from refswarm.missions.reproduce.ch3_setups import example_loop
     from scipy.integrate import solve_ivp
+
+    from refswarm.missions.reproduce.ch3_setups import example_loop
 
     loop = example_loop(True)
     t = np.linspace(0.0, 60.0, 1201)

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+
 from refswarm.agents.control.position import PositionLoopGains, attitude_targets
 from refswarm.agents.quadrotor_flight import (
     FlyableQuadrotor,

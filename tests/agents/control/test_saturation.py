@@ -3,6 +3,7 @@
 import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
+
 from refswarm.agents.control.saturation import (
     clip_amplitude,
     limit_rate,

@@ -1,6 +1,7 @@
 """Theorem 2.2.2 (static adaptive law) on the Lienard plant of Example 2.5.1."""
 
 import numpy as np
+
 from refswarm.agents.closed_loop import ClosedLoop
 from refswarm.agents.control.static_mrac import StaticAdaptiveLaw
 from refswarm.missions.reproduce import ch2_setups as setups
