@@ -71,6 +71,14 @@ def death_signal_preexec():
     return arm
 
 
+def watches_its_launcher() -> bool:
+    """True when silence is this vehicle's only sign of its launcher's death (started by
+    hand, or on another machine).  A vehicle that its launcher started here knows better: it
+    dies with it (the parent-death signal), so while its parent lives a silent launcher is a
+    slow one (a loaded machine), and the vehicle waits instead of leaving."""
+    return not os.environ.get(PARENT_ENV) or parent_gone()
+
+
 def parent_gone() -> bool:
     """True when this process was started by a launcher (:data:`PARENT_ENV`) that is gone."""
     parent = os.environ.get(PARENT_ENV)
@@ -86,4 +94,5 @@ __all__ = [
     "die_with_parent",
     "parent_gone",
     "start_timeout",
+    "watches_its_launcher",
 ]

@@ -54,6 +54,7 @@ from refswarm.missions.lifetime import (
     die_with_parent,
     parent_gone,
     start_timeout,
+    watches_its_launcher,
 )
 
 KEY_ENV = "REFSWARM_KEY"
@@ -201,7 +202,7 @@ class _StopOrSilent:
             return True
         last = self.clock.newest()
         t = last.t if last is not None else self.heard
-        return t is not None and time.monotonic() - t > WATCHDOG_S
+        return t is not None and time.monotonic() - t > WATCHDOG_S and watches_its_launcher()
 
 
 def _wait_frames(ep, counts, stop, clock, heard) -> bool:
@@ -360,7 +361,7 @@ def _run_vehicle(args) -> int:
                     heard = item.t if heard is None else max(heard, item.t)
                     if channel == "clock":
                         accepted.append(msg[0])
-            if heard is None and time.monotonic() > give_up:
+            if heard is None and time.monotonic() > give_up and watches_its_launcher():
                 print(
                     f"refswarm vehicle {args.id}: no launcher heard in {patience:.0f} s: leaving",
                     flush=True,
@@ -369,7 +370,8 @@ def _run_vehicle(args) -> int:
             if not accepted and k == 0 and time.monotonic() > next_ready:
                 ack_tx.send(ready_head, ready_arr)  # started before the launcher listened
                 next_ready = time.monotonic() + 1.0
-            if heard is not None and time.monotonic() - heard > WATCHDOG_S - WATCHDOG_CONFIRM_S:
+            silence = time.monotonic() - heard if heard is not None else 0.0
+            if silence > WATCHDOG_S - WATCHDOG_CONFIRM_S and watches_its_launcher():
                 if confirmed != heard:  # once per silence: if this process itself was
                     confirmed = heard  # starved, the beats queued in its socket come now
                     clock.wait(WATCHDOG_CONFIRM_S)

@@ -39,6 +39,7 @@ from tests.missions.zenoh_helpers import (  # noqa: E402
     inproc,
     run_zenoh,
     strip,
+    unique_run_id,
     vehicle_processes,
     wait_until,
 )
@@ -97,7 +98,7 @@ def test_a_foreign_session_on_every_channel_changes_nothing_and_is_counted(tmp_p
     state: dict = {}
 
     def on_started(team):
-        state["out"] = Outsider("attacked", state["endpoint"])
+        state["out"] = Outsider(state["run_id"], state["endpoint"])
         tokens = state["out"].bus
         for name in ("3", "launcher", "99", *(f"x{i}" for i in range(20))):
             tokens.declare_alive(name)
@@ -113,6 +114,7 @@ def test_a_foreign_session_on_every_channel_changes_nothing_and_is_counted(tmp_p
 
     with EmbeddedRouter() as router:
         state["endpoint"] = router.endpoint
+        state["run_id"] = unique_run_id("attacked")
         try:
             sc, log, _, fig = run_zenoh(
                 "target-detection",
@@ -121,7 +123,7 @@ def test_a_foreign_session_on_every_channel_changes_nothing_and_is_counted(tmp_p
                 on_started=on_started,
                 tmp=tmp_path,
                 connect=router.endpoint,
-                run_id="attacked",
+                run_id=state["run_id"],
             )
         finally:
             if "out" in state:
@@ -152,7 +154,7 @@ def test_a_forged_alive_token_does_not_hide_a_frozen_vehicle(tmp_path):
 
     def on_started(team):
         state["team"] = team
-        state["out"] = Outsider("frozen", state["endpoint"])
+        state["out"] = Outsider(state["run_id"], state["endpoint"])
         state["out"].bus.declare_alive("3")
 
     def progress(k, n, wall, info):
@@ -162,6 +164,7 @@ def test_a_forged_alive_token_does_not_hide_a_frozen_vehicle(tmp_path):
 
     with cpu_hog(), EmbeddedRouter() as router:
         state["endpoint"] = router.endpoint
+        state["run_id"] = unique_run_id("frozen")
         try:
             t = time.monotonic()
             sc, log, res, fig = run_zenoh(
@@ -171,7 +174,7 @@ def test_a_forged_alive_token_does_not_hide_a_frozen_vehicle(tmp_path):
                 on_started=on_started,
                 tmp=tmp_path,
                 connect=router.endpoint,
-                run_id="frozen",
+                run_id=state["run_id"],
             )
         finally:
             if "out" in state:
@@ -254,7 +257,7 @@ def test_a_killed_launcher_leaves_no_vehicle_whatever_an_outsider_declares(tmp_p
     authenticated beat stops (2 s, confirmed by 0.5 s more): every one within 3 s, with a
     CPU hog on both cores (measured 2.3-2.6 s)."""
     key = bytes(range(32))
-    run_id = "orphans"
+    run_id = unique_run_id("orphans")
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", REFSWARM_KEY=key.hex())
     rx = ControlReceiver(wire_key(key), run_id)
     ran: list[int] = []
@@ -297,7 +300,7 @@ def test_a_launcher_killed_while_its_vehicles_start_takes_them_at_once(tmp_path)
     run is gone within the issue's 3 s (measured 0.07-0.13 s)."""
     from tests.missions.test_scale import ideal_team
 
-    run_id = "starting"
+    run_id = unique_run_id("starting")
     mission = tmp_path / "team-12.yaml"
     mission.write_text(dump_yaml(ideal_team(12, 3.0)))
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")

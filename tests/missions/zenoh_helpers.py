@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+import uuid
 from pathlib import Path
 
 from refswarm.missions.build import Overrides
@@ -33,6 +34,12 @@ def vehicle_processes(run_id: str) -> list[int]:
         if b"vehicle" in cmd and run_id.encode() in cmd and state != "Z":
             out.append(int(d))
     return out
+
+
+def unique_run_id(name: str) -> str:
+    """A run id no other test session on this machine uses (tests find and kill vehicle
+    processes by their run id: two suites side by side must not touch each other's)."""
+    return f"{name}-{os.getpid()}-{uuid.uuid4().hex[:6]}"
 
 
 def alive(pid: int) -> bool:
