@@ -22,8 +22,9 @@ never raised.  It leaves, closing its Zenoh session (which a process must do to 
 * on SIGTERM / SIGINT: the handler only sets a flag; the loop then sends the summary it has
   (an interrupted run is scored from it) and exits within about a second;
 * when its launcher dies: a locally started vehicle asks the kernel for SIGTERM at its parent's
-  death (``PR_SET_PDEATHSIG``); any vehicle leaves when it has heard no authenticated
-  launcher message (``beat`` every 0.25 s, or ``clock``) for :data:`WATCHDOG_S` seconds.
+  death (``PR_SET_PDEATHSIG``, armed before exec); a vehicle started by hand or elsewhere
+  leaves when it has heard no authenticated launcher message (``beat`` every 0.25 s, or
+  ``clock``) for :data:`WATCHDOG_S` seconds.
   Liveliness tokens decide nothing: a foreign session can declare them.
 
 Started by hand on another machine it needs the mission file, ``--id``, ``--connect`` (the
