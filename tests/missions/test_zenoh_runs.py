@@ -458,3 +458,39 @@ def test_a_mission_over_mutual_tls_with_the_runs_credentials(tmp_path, monkeypat
     sc, _, _, fig = run_zenoh("target-detection", ov, tmp=tmp_path, listen=listen)
     assert fig["router"] == listen and fig["zenoh_auth"] is True
     assert strip(sc) == strip(_inproc("target-detection", ov)[0])
+
+
+def test_a_launcher_stopped_for_3_s_loses_no_vehicle(tmp_path):
+    """A starved launcher is not a dead one: ``refswarm run --realtime`` is SIGSTOPped for
+    3 s mid-run (longer than the 2 s beat watchdog and the 2 s deadline) and resumed.  The
+    old vehicles took the silence for their launcher's death and left (exit 1), and were
+    then counted lost.  Now a vehicle its launcher started here waits while that launcher
+    lives, and the launcher does not count its own stop against the vehicles: the run ends
+    with no vehicle lost."""
+    out = tmp_path / "run"
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "refswarm", "run", "target-detection", "--quiet", "--realtime"]
+        + ["--duration", "10", "--out", str(out)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        assert wait_until((out / "logs" / "team.json").exists, 180)
+        time.sleep(2.0)
+        os.kill(proc.pid, signal.SIGSTOP)
+        time.sleep(3.0)
+        os.kill(proc.pid, signal.SIGCONT)
+        rc = proc.wait(120)
+        logs = [p.read_text() for p in (out / "logs").glob("vehicle-*.log")]
+        assert len(logs) == 4 and not any("leaving" in text for text in logs), logs
+        sc = json.loads((out / "score.json").read_text())
+        assert sc["metrics"]["vehicles_lost"] == 0, proc.stderr.read()
+        assert sc["transport"]["vehicles_crashed"] == [] and rc in (0, 1)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(5)
