@@ -630,7 +630,13 @@ def run_processes(
         batch = 0
         rollback = False
         rerun_to: int | None = None
-        stats = {"batches": 0, "speculative": 0, "rolled_back": 0, "deadline_max_s": 0.0}
+        stats = {
+            "batches": 0,
+            "speculative": 0,
+            "rolled_back": 0,
+            "deadline_max_s": 0.0,
+            "launcher_stalled_s": 0.0,
+        }
         recent: list[float] = []
         cpu = _Progress(team.procs)
 
@@ -714,7 +720,7 @@ def run_processes(
                 waited = now - t_sent - stalled
                 limit = max(DEADLINE_MIN_S, DEADLINE_FACTOR * max([t_others, *recent]))
                 stats["deadline_max_s"] = max(stats["deadline_max_s"], limit)
-                stats["launcher_stalled_s"] = max(stats.get("launcher_stalled_s", 0.0), stalled)
+                stats["launcher_stalled_s"] = max(stats["launcher_stalled_s"], stalled)
                 if waited > DEADLINE_MIN_S / 2:
                     cpu.sample(now)
                 if waited > limit and confirm_at is None:

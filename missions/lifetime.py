@@ -28,33 +28,10 @@ def start_timeout(n_vehicles: int, given: float | None = None) -> float:
     return float(given) if given is not None else 30.0 + 3.0 * n_vehicles
 
 
-def die_with_parent() -> bool:
-    """SIGTERM this process when the launcher that started it dies (Linux ``prctl``).
-
-    True if armed.  Closes the race with a parent that died before the call by comparing
-    ``getppid()`` with :data:`PARENT_ENV`.  Called first thing, while SIGTERM still has its
-    default action, a launcher's death ends a starting vehicle at once."""
-    parent = os.environ.get(PARENT_ENV)
-    if not parent or not sys.platform.startswith("linux"):
-        return False
-    import ctypes
-
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        if libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0:
-            return False
-    except (OSError, AttributeError):
-        return False
-    if parent_gone():
-        os.kill(os.getpid(), signal.SIGTERM)  # orphaned already
-    return True
-
-
-def death_signal_preexec():
-    """For ``subprocess.Popen(preexec_fn=...)`` on Linux: a function that arms the
-    parent-death signal in the child between fork and exec (it survives exec), so a vehicle
-    dies with its launcher even before its interpreter has started; None elsewhere.  It only
-    calls ``prctl`` through a libc handle opened here, in the parent."""
+def _arm_death_signal():
+    """A function that asks the kernel for SIGTERM at the parent's death (Linux ``prctl``)
+    and returns True if it took; None where there is no such call.  The libc handle is
+    opened here, so the function itself only calls ``prctl`` (safe between fork and exec)."""
     if not sys.platform.startswith("linux"):
         return None
     import ctypes
@@ -65,10 +42,31 @@ def death_signal_preexec():
         return None
     sig = int(signal.SIGTERM)
 
-    def arm() -> None:
-        prctl(_PR_SET_PDEATHSIG, sig, 0, 0, 0)
+    def arm() -> bool:
+        return prctl(_PR_SET_PDEATHSIG, sig, 0, 0, 0) == 0
 
     return arm
+
+
+def die_with_parent() -> bool:
+    """SIGTERM this process when the launcher that started it dies (Linux ``prctl``).
+
+    True if armed.  Closes the race with a parent that died before the call by comparing
+    ``getppid()`` with :data:`PARENT_ENV`.  Called first thing, while SIGTERM still has its
+    default action, a launcher's death ends a starting vehicle at once."""
+    arm = _arm_death_signal() if os.environ.get(PARENT_ENV) else None
+    if arm is None or not arm():
+        return False
+    if parent_gone():
+        os.kill(os.getpid(), signal.SIGTERM)  # orphaned already
+    return True
+
+
+def death_signal_preexec():
+    """For ``subprocess.Popen(preexec_fn=...)`` on Linux: a function that arms the
+    parent-death signal in the child between fork and exec (it survives exec), so a vehicle
+    dies with its launcher even before its interpreter has started; None elsewhere."""
+    return _arm_death_signal()
 
 
 def watches_its_launcher() -> bool:
