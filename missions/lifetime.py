@@ -10,6 +10,9 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 #: The launcher's pid, in the environment of the vehicles it starts.
 PARENT_ENV = "REFSWARM_PARENT_PID"
@@ -83,6 +86,33 @@ def parent_gone() -> bool:
     return bool(parent) and str(os.getppid()) != parent.strip()
 
 
+@contextmanager
+def signals_deferred() -> Iterator[None]:
+    """SIGINT and SIGTERM wait until the block has finished, then take their course.
+
+    Around the writing of a run directory: a Ctrl-C there (a terminal's second one, say) ends
+    the program after ``score.json`` is complete, not half-way through it.  Outside the main
+    thread, where handlers cannot be set, the block runs as it is."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    came: list[int] = []
+    old = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        old[sig] = signal.signal(sig, lambda signum, frame: came.append(signum))
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        for sig in dict.fromkeys(came):
+            handler = old[sig]
+            if callable(handler):
+                handler(sig, None)
+            elif handler == signal.SIG_DFL:
+                os.kill(os.getpid(), sig)
+
+
 __all__ = [
     "BEAT_S",
     "PARENT_ENV",
@@ -91,6 +121,7 @@ __all__ = [
     "death_signal_preexec",
     "die_with_parent",
     "parent_gone",
+    "signals_deferred",
     "start_timeout",
     "watches_its_launcher",
 ]

@@ -21,6 +21,7 @@ from refswarm.missions.build import (
     build,
     validate,
 )
+from refswarm.missions.lifetime import signals_deferred
 from refswarm.missions.loader import MissionOrigin, dump_yaml, load, parse
 from refswarm.missions.reproduce.output import write_metrics
 from refswarm.missions.runner import RunResult, run
@@ -88,11 +89,12 @@ def write_run(
 ) -> None:
     """The run directory's files (the same for every transport)."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    write_metrics(out_dir / "score.json", sc)
-    write_metrics(out_dir / "decisions.json", log)
-    (out_dir / "mission.yaml").write_text(text)
-    (out_dir / "overrides.json").write_text(json.dumps(asdict(ov), indent=2) + "\n")
-    write_telemetry(out_dir / "telemetry.csv", result)
+    with signals_deferred():  # a Ctrl-C here ends the program once the files are whole
+        write_metrics(out_dir / "score.json", sc)
+        write_metrics(out_dir / "decisions.json", log)
+        (out_dir / "mission.yaml").write_text(text)
+        (out_dir / "overrides.json").write_text(json.dumps(asdict(ov), indent=2) + "\n")
+        write_telemetry(out_dir / "telemetry.csv", result)
     if plot and len(result.recorder.ticks) > 1:
         from refswarm.missions.plots import plot_run  # matplotlib: only when there is a figure
 
@@ -140,9 +142,10 @@ def process_failure(log_dir: Path, crashed, dt: float) -> VehicleFailure | None:
 
 
 def write_failure(out_dir: Path, sc: dict, text: str, ov: Overrides) -> None:
-    write_metrics(out_dir / "score.json", sc)
-    (out_dir / "mission.yaml").write_text(text)
-    (out_dir / "overrides.json").write_text(json.dumps(asdict(ov), indent=2) + "\n")
+    with signals_deferred():
+        write_metrics(out_dir / "score.json", sc)
+        (out_dir / "mission.yaml").write_text(text)
+        (out_dir / "overrides.json").write_text(json.dumps(asdict(ov), indent=2) + "\n")
 
 
 def simulate(

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from refswarm.missions.reproduce.output import replacing
 from refswarm.missions.runner import RunResult
 
 # array name -> CSV column prefix (one column per axis)
@@ -53,7 +54,7 @@ def write_telemetry(path: Path, result: RunResult) -> None:
     axes = "xyz"[:d]
     cols = ["t", "vehicle"] + [f"{pre}{a}" for _, pre in _VECTORS for a in axes] + ["alive"]
     block = np.concatenate([tel[name] for name, _ in _VECTORS], axis=1)
-    with open(path, "w", encoding="utf-8") as fh:
+    with replacing(path) as fh:
         fh.write(",".join(cols) + "\n")
         for t, vid, row, alive in zip(tel["t"], tel["vehicle"], block, tel["alive"], strict=True):
             cells = [f"{t:.4f}", str(vid)] + [f"{x:.6f}" for x in row]

@@ -4,9 +4,30 @@ from __future__ import annotations
 
 import json
 import math
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager, suppress
 from pathlib import Path
 
 import numpy as np
+
+
+@contextmanager
+def replacing(path: Path) -> Iterator:
+    """A text file that replaces ``path`` only once it is complete (write, flush, rename).
+
+    An exception or a signal while writing leaves the previous file, or none, never a
+    truncated one (``score.json`` is read by sweeps, CI jobs and the launcher's tests)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")  # the usual permissions
+    try:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            yield fh
+        os.replace(tmp, path)
+    except BaseException:
+        with suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
 
 
 def write_csv(path: Path, columns: dict[str, np.ndarray]) -> None:
@@ -17,7 +38,7 @@ def write_csv(path: Path, columns: dict[str, np.ndarray]) -> None:
     names = list(columns)
     arrays = [np.asarray(columns[k], dtype=float).ravel() for k in names]
     rows = max(a.size for a in arrays)
-    with open(path, "w", encoding="utf-8") as fh:
+    with replacing(path) as fh:
         fh.write(",".join(names) + "\n")
         for i in range(rows):
             cells = [repr(float(a[i])) if i < a.size else "" for a in arrays]
@@ -42,10 +63,10 @@ def _clean(value):
 
 
 def write_metrics(path: Path, metrics: dict) -> None:
-    """Write ``metrics`` as JSON (non-finite numbers become null)."""
-    with open(path, "w", encoding="utf-8") as fh:
-        json.dump(_clean(metrics), fh, indent=2, sort_keys=True)
-        fh.write("\n")
+    """Write ``metrics`` as JSON (non-finite numbers become null), all or nothing."""
+    text = json.dumps(_clean(metrics), indent=2, sort_keys=True) + "\n"
+    with replacing(path) as fh:
+        fh.write(text)
 
 
 def figure():

@@ -427,7 +427,9 @@ def test_ctrl_c_of_the_process_group_twice_ends_all_cleanly_and_collects(tmp_pat
         logs = [p.read_text() for p in (out / "logs").glob("vehicle-*.log")]
         assert len(logs) == 4
         assert all("internal error" not in text for text in [stderr, *logs])
-        sc = json.loads((out / "score.json").read_text())
+        text = (out / "score.json").read_text()
+        assert text.strip(), stderr  # once empty: a Ctrl-C inside its writing (now deferred)
+        sc = json.loads(text)
         m = sc["metrics"]
         assert sc["interrupted"] is True and m["duration_s"] >= 4.1
         assert m["decisions"] in (1, None) and m["comm_bytes"] != 0
