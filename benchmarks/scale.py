@@ -12,8 +12,10 @@ Run from the repository root (``--quick`` skips the 64-vehicle and the 256-teamm
    (the test oracles, ``tests/agents/pointmass_oracle.py``, ``auv_oracle.py``) beside the
    compiled ticks; the flyable quadrotor at 5 ms (not compiled: one column).
 3. Chapter 2 closed loop (Example 2.5.2, 20 s) fixed-step RK4, numpy loop and compiled loop,
-   vs ``solve_ivp`` RK45, CPU seconds and the final-state error of each against a DOP853
-   reference at rtol = atol = 1e-12.
+   and the compiled Dormand-Prince 5(4) loop with SciPy's error control
+   (``refswarm.agents.closed_loop_kernel.run_spacecraft_adaptive``), vs ``solve_ivp`` RK45 on
+   the same projected right-hand side: CPU seconds and the final-state error of each against
+   a DOP853 reference at rtol = atol = 1e-12.
 4. Missions, lockstep: target-detection in-process and over Zenoh; 16/32/64 ``ideal`` and 32
    ``pointmass`` vehicles over Zenoh (one process each): clock-loop real-time factor, time to
    get every vehicle ready, vehicles lost, and per process (each vehicle's footprint line):
@@ -182,7 +184,7 @@ def auv_mission_row(duration_s: float = 10.0) -> None:
 def ch2_rows() -> None:
     import ch2_closed_loop as C
 
-    from refswarm.agents.closed_loop_kernel import run_spacecraft
+    from refswarm.agents.closed_loop_kernel import run_spacecraft, run_spacecraft_adaptive
     from refswarm.missions.reproduce.ch2_setups import spacecraft
 
     def cpu(fn):
@@ -200,6 +202,20 @@ def ch2_rows() -> None:
         return f"{np.max(np.abs(z[:3] - ref[:3])):.1e} / {np.max(np.abs(z - ref)):.1e}"
 
     print(f"  solve_ivp RK45 rtol 1e-6:      {t_ivp:6.3f} s  error {err(z_ivp)}  ({nfev} rhs)")
+    run_spacecraft_adaptive(spacecraft(True), horizon=0.5)  # compile or load outside the timing
+    t_ivp = min(t_ivp, *(cpu(lambda: C.run_solve_ivp())[0] for _ in range(2)))
+    for rtol, atol in ((1e-6, 1e-9), (1e-7, 1e-10)):
+        runs = [
+            cpu(lambda r=rtol, a=atol: run_spacecraft_adaptive(spacecraft(True), r, a))
+            for _ in range(3)
+        ]
+        t_dp = min(t for t, _ in runs)
+        z_dp, counts = runs[-1][1]
+        print(
+            f"  Dormand-Prince 5(4) compiled, rtol {rtol:.0e}: {t_dp:6.3f} s  error {err(z_dp)}"
+            f"  ({counts['nfev']} rhs) -> {t_ivp / t_dp:5.1f}x solve_ivp (best of 3 each; goal"
+            " >= 10x at equal or better error)"
+        )
     for h in (5e-3, 2e-3, 1e-3):
         t_rk, z_rk = cpu(lambda: C.run_refswarm(h))  # noqa: B023
         t_c, z_c = cpu(lambda: run_spacecraft(spacecraft(True), h))  # noqa: B023
