@@ -47,9 +47,11 @@ from refswarm.agents.control.position import PositionLoopGains, attitude_targets
 from refswarm.agents.control.quadrotor import (
     QuadrotorController,
     QuadrotorControllerDesign,
+    SingularAttitude,
     theta_star,
 )
 from refswarm.agents.control.saturation import reshape_reference
+from refswarm.agents.quadrotor_tick import N_INFO, N_STATE, pack_constants, quadrotor_tick
 from refswarm.dynamics.quadrotor import LAMBDA, N_STATES, Quadrotor, QuadrotorParams, ned_velocity
 
 MODES = ("reshape", "reshape-exact", "clip", "none")
@@ -209,7 +211,12 @@ class FlyableQuadrotor:
     """
 
     def __init__(
-        self, config: FlyableConfig, plant: Quadrotor, x0: np.ndarray, t0: float = 0.0
+        self,
+        config: FlyableConfig,
+        plant: Quadrotor,
+        x0: np.ndarray,
+        t0: float = 0.0,
+        compiled: bool = True,
     ) -> None:
         self.config = config
         self.plant = plant
@@ -236,6 +243,10 @@ class FlyableQuadrotor:
         p2_0 = np.clip(p2_0, 0.0, config.limits.p2_max)
         self.state = np.concatenate([x0, xc0, p2_0])
         self._box = config.limits.rate_max * self.dt
+        self.compiled = bool(compiled)
+        self._packed_for: tuple | None = None
+        self._sp = np.empty(10)
+        self._info = np.empty(N_INFO)
 
     @staticmethod
     def _euler_rates(x: np.ndarray) -> np.ndarray:
@@ -368,7 +379,54 @@ class FlyableQuadrotor:
         return out
 
     def step(self, sp: Setpoint) -> StepInfo:
-        """Advance ``dt``: sample, hold ``p2``, Euler for the controller, RK4 for the plant."""
+        """Advance ``dt``: sample, hold ``p2``, Euler for the controller, RK4 for the plant.
+
+        Runs the compiled :func:`refswarm.agents.quadrotor_tick.quadrotor_tick` (or
+        :meth:`step_numpy`, its oracle, when built with ``compiled=False``).
+        """
+        if not self.compiled:
+            return self.step_numpy(sp)
+        buf = self._sp
+        buf[0:3] = sp.position
+        buf[3:6] = sp.velocity
+        buf[6:9] = sp.acceleration
+        buf[9] = sp.yaw
+        info = self.advance(buf)
+        p2 = self.state[self.i_p2].copy()
+        limited = info[1] != 0.0
+        return StepInfo(
+            p2, info[5:9].copy(), limited, info[9:13].copy(), float(info[2]), float(info[3]),
+            info[4] != 0.0, info[13:17].copy() if limited else None,
+        )  # fmt: skip
+
+    def advance(self, sp: np.ndarray) -> np.ndarray:
+        """The compiled step from a packed setpoint ``[p (3), v (3), a (3), yaw]`` (NED).
+
+        Returns the kernel's info row (reused by the next call): ``[status, limited, tilt,
+        scale, fallback, p2* (4), r_s (4), p2 commanded before the final clamp (4)]``.
+        """
+        packed = self._packed_for  # repack when a caller replaced the config (apply_gains)
+        if packed is None or packed[0] is not self.config or packed[1] is not self.plant:
+            self._qc = pack_constants(self.controller, self.config, self.plant, self._box, self.dt)
+            self._packed_for = (self.config, self.plant)
+        z = self.state
+        if z.dtype != np.float64 or not z.flags.c_contiguous:  # assigned by a caller
+            z = self.state = np.ascontiguousarray(z, dtype=float)
+        new = np.empty(N_STATE)
+        info = self._info
+        quadrotor_tick(z, sp, self._qc, new, info)
+        if info[0] != 0.0:
+            from refswarm.dynamics.integrate import SimulationDiverged
+
+            if info[0] == 1.0:
+                raise SingularAttitude(float("nan"), f"|cos(phi) cos(theta)| = {info[2]:.3g}")
+            raise SimulationDiverged(self.t + self.dt, "flyable quadrotor state became non-finite")
+        self.state = new
+        self.t = self.t + self.dt
+        return info
+
+    def step_numpy(self, sp: Setpoint) -> StepInfo:
+        """:meth:`step` in numpy: the general form and the compiled kernel's test oracle."""
         z = self.state
         dt = self.dt
         dxc, p2, info = self.command(z, sp)

@@ -40,6 +40,7 @@ KERNEL_MODULES = (
     "refswarm.agents.pointmass_tick",
     "refswarm.agents.closed_loop_kernel",
     "refswarm.agents.auv_tick",
+    "refswarm.agents.quadrotor_tick",
 )
 _EXPORTS: dict[str, tuple[str, Callable]] = {}
 _AOT = None

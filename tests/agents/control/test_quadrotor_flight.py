@@ -177,8 +177,12 @@ def test_bad_configuration_is_rejected():
 
 
 def test_derivative_is_the_rate_step_uses_and_setpoints_are_checked():
+    """The numpy step (the oracle) uses exactly ``derivative``; the compiled step (the
+    default) gives the same to 1e-12 (``tests/agents/test_quadrotor_tick.py`` in full)."""
     cfg = flyable_configuration(NOMINAL)
-    veh = FlyableQuadrotor(cfg, Quadrotor(TRUTH), hover_state(NOMINAL, (0.0, 0.0, -10.0)))
+    x0 = hover_state(NOMINAL, (0.0, 0.0, -10.0))
+    veh = FlyableQuadrotor(cfg, Quadrotor(TRUTH), x0, compiled=False)
+    fast = FlyableQuadrotor(cfg, Quadrotor(TRUTH), x0)
     sp = Setpoint(np.array([1.0, -1.0, -11.0]), yaw=0.2)
     for _ in range(50):
         veh.step(sp)
@@ -192,6 +196,11 @@ def test_derivative_is_the_rate_step_uses_and_setpoints_are_checked():
         veh.state[veh.i_ctrl], z[veh.i_ctrl] + cfg.dt * d[veh.i_ctrl], rtol=0, atol=0
     )
     assert np.array_equal(veh.p2, p2)
+    fast.state = z.copy()
+    fast.step(sp)
+    xc, xc_fast = veh.state[veh.i_ctrl], fast.state[veh.i_ctrl]
+    assert np.max(np.abs(xc_fast - xc)) <= 1e-12 * np.max(np.abs(xc))
+    assert np.max(np.abs(fast.p2 - p2)) <= 1e-12 * np.max(np.abs(p2))
     with pytest.raises(ValueError, match="position"):
         Setpoint(np.array([0.0, np.nan, 0.0]))
     with pytest.raises(ValueError, match="velocity"):
