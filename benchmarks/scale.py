@@ -10,7 +10,8 @@ Run from the repository root (``--quick`` skips the 64-vehicle and the 256-teamm
    rounds, CPU seconds per step (``time.process_time``), largest state difference.
 2. Vehicle-kind ticks: the point mass (full state and position-only) and ``auv`` Python steps
    (the test oracles, ``tests/agents/pointmass_oracle.py``, ``auv_oracle.py``) beside the
-   compiled ticks; the flyable quadrotor at 5 ms (not compiled: one column).
+   compiled ticks; the flyable quadrotor's 5 ms step (numpy oracle ``compiled=False`` beside
+   the compiled kernel, ``benchmarks/quadrotor_step.py``) and its mover's 10 ms tick.
 3. Chapter 2 closed loop (Example 2.5.2, 20 s) fixed-step RK4, numpy loop and compiled loop,
    vs ``solve_ivp`` RK45, CPU seconds and the final-state error of each against a DOP853
    reference at rtol = atol = 1e-12.
@@ -144,13 +145,19 @@ def kind_rows() -> None:
         f"  {'auv (10 ms)':36s} {o:7.1f} us {c:7.1f} us {o / c:8.1f}x {1e4 / c:11.0f}x (goal >= 100x)"
     )
     auv_mission_row()
-    from quadrotor_step import _vehicle, circle_setpoint
+    from quadrotor_step import GOAL_US, step_costs
 
-    q = _vehicle(0.005)
-    fsp = circle_setpoint(0.0)
-    us = cpu_per_call(lambda: q.step(fsp)) * 1e6
+    us = step_costs(0.005, steps=600)
+    o, c = us["numpy step"], us["compiled step"]
+    met = "met" if c <= GOAL_US else "NOT met"
     print(
-        f"  {'flyable quadrotor step (5 ms), numpy':36s} {us:7.1f} us  (goal <= 10 us; not compiled)"
+        f"  {'flyable quadrotor step (5 ms)':36s} {o:7.1f} us {c:7.1f} us {o / c:8.1f}x"
+        f" {5e3 / c:11.0f}x (goal <= {GOAL_US:.0f} us: {met})"
+    )
+    mo, mc = us["mover tick (10 ms), numpy"], us["mover tick (10 ms), compiled"]
+    print(
+        f"  {'quadrotor mover tick (10 ms, 2 steps)':36s} {mo:7.1f} us {mc:7.1f} us"
+        f" {mo / mc:8.1f}x {1e4 / mc:11.0f}x"
     )
 
 
