@@ -51,7 +51,13 @@ from refswarm.agents.control.quadrotor import (
     theta_star,
 )
 from refswarm.agents.control.saturation import reshape_reference
-from refswarm.agents.quadrotor_tick import N_INFO, N_STATE, pack_constants, quadrotor_tick
+from refswarm.agents.quadrotor_tick import (
+    N_INFO,
+    N_STATE,
+    pack_constants,
+    quadrotor_steps,
+    quadrotor_tick,
+)
 from refswarm.dynamics.quadrotor import LAMBDA, N_STATES, Quadrotor, QuadrotorParams, ned_velocity
 
 MODES = ("reshape", "reshape-exact", "clip", "none")
@@ -405,25 +411,49 @@ class FlyableQuadrotor:
         Returns the kernel's info row (reused by the next call): ``[status, limited, tilt,
         scale, fallback, p2* (4), r_s (4), p2 commanded before the final clamp (4)]``.
         """
-        packed = self._packed_for  # repack when a caller replaced the config (apply_gains)
+        qc = self._constants()
+        new = np.empty(N_STATE)
+        info = self._info
+        quadrotor_tick(self.state, sp, qc, new, info)
+        self._check(info)
+        self.state = new
+        self.t = self.t + self.dt
+        return info
+
+    def advance_steps(self, rows: np.ndarray, m: int, stats: np.ndarray) -> None:
+        """``m`` compiled steps in one call (:func:`refswarm.agents.quadrotor_tick.
+        quadrotor_steps`): the setpoint ``rows = [p, v, a, j (NED, 3 each), yaw]`` advanced by
+        its own derivatives over the steps, ``stats`` (8 floats) the command statistics there
+        described, updated in place.  On a failure the steps done are kept and it raises as
+        :meth:`step` does."""
+        qc = self._constants()
+        z = self.state.copy()
+        info = self._info
+        quadrotor_steps(z, rows, qc, int(m), stats, info)
+        for _ in range(int(stats[7])):
+            self.t = self.t + self.dt
+        self.state = z
+        self._check(info)
+
+    def _constants(self) -> np.ndarray:
+        """The kernel's constants, repacked when a caller replaced the config (apply_gains)."""
+        packed = self._packed_for
         if packed is None or packed[0] is not self.config or packed[1] is not self.plant:
             self._qc = pack_constants(self.controller, self.config, self.plant, self._box, self.dt)
             self._packed_for = (self.config, self.plant)
         z = self.state
         if z.dtype != np.float64 or not z.flags.c_contiguous:  # assigned by a caller
-            z = self.state = np.ascontiguousarray(z, dtype=float)
-        new = np.empty(N_STATE)
-        info = self._info
-        quadrotor_tick(z, sp, self._qc, new, info)
-        if info[0] != 0.0:
-            from refswarm.dynamics.integrate import SimulationDiverged
+            self.state = np.ascontiguousarray(z, dtype=float)
+        return self._qc
 
-            if info[0] == 1.0:
-                raise SingularAttitude(float("nan"), f"|cos(phi) cos(theta)| = {info[2]:.3g}")
-            raise SimulationDiverged(self.t + self.dt, "flyable quadrotor state became non-finite")
-        self.state = new
-        self.t = self.t + self.dt
-        return info
+    def _check(self, info: np.ndarray) -> None:
+        if info[0] == 0.0:
+            return
+        from refswarm.dynamics.integrate import SimulationDiverged
+
+        if info[0] == 1.0:
+            raise SingularAttitude(float("nan"), f"|cos(phi) cos(theta)| = {info[2]:.3g}")
+        raise SimulationDiverged(self.t + self.dt, "flyable quadrotor state became non-finite")
 
     def step_numpy(self, sp: Setpoint) -> StepInfo:
         """:meth:`step` in numpy: the general form and the compiled kernel's test oracle."""

@@ -390,12 +390,8 @@ def _step_held(z, p2, qc, h, xn):  # pragma: no cover - compiled
         xn[i] = z[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-_SIGNATURE = "void(f8[::1], f8[::1], f8[::1], f8[::1], f8[::1])"
-
-
-@export("quadrotor_tick", _SIGNATURE)
 @kernel
-def quadrotor_tick(z, sp, qc, znew, info):  # pragma: no cover - compiled
+def _tick(z, sp, qc, znew, info):  # pragma: no cover - compiled
     """One controller step from ``z`` into ``znew``; see the module docstring."""
     rsd = np.empty(4)
     tilt = _reference_input(z, sp, qc, rsd)
@@ -546,6 +542,63 @@ def quadrotor_tick(z, sp, qc, znew, info):  # pragma: no cover - compiled
         info[0] = 2.0
 
 
+_SIGNATURE = "void(f8[::1], f8[::1], f8[::1], f8[::1], f8[::1])"
+
+
+@export("quadrotor_tick", _SIGNATURE)
+@kernel
+def quadrotor_tick(z, sp, qc, znew, info):  # pragma: no cover - compiled
+    """One controller step from ``z`` into ``znew``; see the module docstring."""
+    _tick(z, sp, qc, znew, info)
+
+
+_STEPS_SIGNATURE = "void(f8[::1], f8[::1], f8[::1], i8, f8[::1], f8[::1])"
+
+
+@export("quadrotor_steps", _STEPS_SIGNATURE)
+@kernel
+def quadrotor_steps(z, rows, qc, m, stats, info):  # pragma: no cover - compiled
+    """``m`` steps of :func:`quadrotor_tick` in place on ``z``, the setpoint of step ``s``
+    being ``rows = [p, v, a, j (NED, 3 each), yaw]`` advanced by its own derivatives over
+    ``tau = s dt``: ``p + v tau + (tau^2/2) a``, ``v + a tau``, ``a + j tau``.
+
+    ``stats = [limited steps, smallest p2, largest p2, largest |dp2|/dt, violations, p2 bound,
+    per-step change bound, steps done]``: the first five updated from the command before the
+    final clamp (``info[13:17]`` at a limited step, else the applied ``p2``); a violation is a
+    step whose command leaves ``[0, bound]`` (-1e-12 below 0) or changes by more than the
+    change bound.  At a failing step ``z`` holds the state of the steps done.
+    """
+    h = qc[_DT]
+    sp = np.empty(10)
+    znew = np.empty(N_STATE)
+    sp[9] = rows[12]
+    stats[7] = 0.0
+    for s in range(m):
+        tau = s * h
+        half = 0.5 * tau * tau
+        for i in range(3):
+            sp[i] = rows[i] + rows[3 + i] * tau + half * rows[6 + i]
+            sp[3 + i] = rows[3 + i] + rows[6 + i] * tau
+            sp[6 + i] = rows[6 + i] + rows[9 + i] * tau
+        _tick(z, sp, qc, znew, info)
+        if info[0] != 0.0:
+            return
+        lo, hi, rate = math.inf, -math.inf, 0.0
+        for i in range(4):
+            c = info[13 + i] if info[1] != 0.0 else znew[_P2 + i]
+            lo = min(lo, c)
+            hi = max(hi, c)
+            rate = max(rate, abs(c - z[_P2 + i]))
+        stats[0] += info[1]
+        stats[1] = min(stats[1], lo)
+        stats[2] = max(stats[2], hi)
+        stats[3] = max(stats[3], rate / h)
+        if lo < -1e-12 or hi > stats[5] or rate > stats[6]:
+            stats[4] += 1.0
+        z[:] = znew
+        stats[7] += 1.0
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) once: two steps of the default flyable vehicle."""
     from refswarm.agents.quadrotor_flight import FlyableQuadrotor, Setpoint, flyable_configuration
@@ -559,4 +612,4 @@ def warm_up() -> None:
     veh.step(Setpoint(np.array([5.0, 0.0, -3.0])))
 
 
-__all__ = ["N_INFO", "N_STATE", "pack_constants", "quadrotor_tick", "warm_up"]
+__all__ = ["N_INFO", "N_STATE", "pack_constants", "quadrotor_steps", "quadrotor_tick", "warm_up"]

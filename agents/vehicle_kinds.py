@@ -418,7 +418,8 @@ class QuadrotorMover:
         self.p2_min = float(self.vehicle.p2.min())
         self.p2_max_seen = float(self.vehicle.p2.max())
         self.p2_rate_max = 0.0
-        self._sp = np.empty(10)
+        self._rows = np.empty(13)
+        self._stats = np.empty(8)
 
     # ------------------------------------------------------------ frames
     def _ned(self, p: np.ndarray) -> np.ndarray:
@@ -461,33 +462,38 @@ class QuadrotorMover:
         veh = self.vehicle
         lim = self.cfg.limits
         box = lim.rate_max * h * (1.0 + 1e-9) + 1e-12
-        fast = self.retarget is None and veh.compiled
-        buf = self._sp
+        if self.retarget is None and veh.compiled:  # the whole tick in one compiled call
+            rows, st = self._rows, self._stats
+            rows[0:3] = self._ned(sp.p)  # NED first: the frame change is exact (negations)
+            rows[3:6] = self._ned_vec(sp.v)
+            rows[6:9] = self._ned_vec(sp.a)
+            rows[9:12] = self._ned_vec(sp.j)
+            rows[12] = self.yaw
+            st[:7] = (self.limited_steps, self.p2_min, self.p2_max_seen, self.p2_rate_max,
+                      self.saturation_violations, lim.p2_max * (1.0 + 1e-9), box)  # fmt: skip
+            try:
+                veh.advance_steps(rows, m, st)
+            finally:
+                self.limited_steps, self.saturation_violations = int(st[0]), int(st[4])
+                self.p2_min, self.p2_max_seen, self.p2_rate_max = (
+                    float(st[1]), float(st[2]), float(st[3]),
+                )  # fmt: skip
+            return
         for s in range(m):
             tau = s * h
             p = sp.p + sp.v * tau + (0.5 * tau * tau) * sp.a
             v = sp.v + sp.a * tau
             a = sp.a + sp.j * tau
+            fsp = FlightSetpoint(self._ned(p), self._ned_vec(v), self._ned_vec(a), self.yaw)
+            if self.retarget is not None:
+                fsp = self.retarget(fsp)
+                if fsp is None:
+                    continue
             prev = veh.p2.copy()
-            if fast:  # the compiled step straight from the NED rows (no Setpoint object)
-                buf[0:3] = self._ned(p)
-                buf[3:6] = self._ned_vec(v)
-                buf[6:9] = self._ned_vec(a)
-                buf[9] = self.yaw
-                row = veh.advance(buf)
-                limited = row[1] != 0.0
-                # observed on the controller's own command (before the clamp to the box)
-                p2 = row[13:17] if limited else veh.p2
-            else:
-                fsp = FlightSetpoint(self._ned(p), self._ned_vec(v), self._ned_vec(a), self.yaw)
-                if self.retarget is not None:
-                    fsp = self.retarget(fsp)
-                    if fsp is None:
-                        continue
-                info = veh.step(fsp)
-                limited = info.limited
-                p2 = info.p2 if info.p2_commanded is None else info.p2_commanded
-            self.limited_steps += bool(limited)
+            info = veh.step(fsp)
+            # observed on the controller's own command (before the clamp to the box)
+            p2 = info.p2 if info.p2_commanded is None else info.p2_commanded
+            self.limited_steps += bool(info.limited)
             lo, hi = float(p2.min()), float(p2.max())
             rate = float(np.max(np.abs(p2 - prev)))
             self.p2_min = min(self.p2_min, lo)

@@ -197,3 +197,24 @@ def test_a_replaced_configuration_reaches_the_compiled_step():
         new.step(sp), old.step(sp), same.step(sp)
     assert block_error(new.state, old.state, old.state, 0.1) < 1e-12
     assert np.max(np.abs(new.x[3:5] - same.x[3:5])) > 1e-4  # the new gains were flown
+
+
+def test_the_fused_mover_tick_gives_the_bits_of_single_compiled_steps():
+    """One kernel call per 10 ms tick (setpoint advanced inside) against the per-step loop
+    (forced by an identity ``retarget``, which flies each step through ``step``): 3-D team."""
+    opts = {"rate_max": 0.8, "p2_max": 0.12}
+    p0, v0 = np.array([0.0, 0.0, 5.0]), np.array([1.0, 0.5, 0.2])
+    fused = QuadrotorMover(3, p0, v0, dict(opts))
+    loop = QuadrotorMover(3, p0, v0, dict(opts))
+    loop.retarget = lambda fsp: fsp
+    for k in range(40):
+        t = 0.01 * k
+        sp = TeamSetpoint(np.array([np.sin(t), 2.0 * t, 5.0 + t]), np.array([np.cos(t), 2.0, 1.0]),
+                          np.array([-np.sin(t), 0.0, 0.3]), np.array([-np.cos(t), 0.0, 0.0]))  # fmt: skip
+        fused.step(sp, 0.01, sp)
+        loop.step(sp, 0.01, sp)
+    assert np.array_equal(fused.vehicle.state, loop.vehicle.state)
+    assert fused.vehicle.t == loop.vehicle.t
+    counters = ("limited_steps", "saturation_violations", "p2_min", "p2_max_seen", "p2_rate_max")
+    assert [getattr(fused, c) for c in counters] == [getattr(loop, c) for c in counters]
+    assert fused.limited_steps > 10
