@@ -3,8 +3,9 @@
 :func:`quadrotor_tick` is what :meth:`refswarm.agents.quadrotor_flight.FlyableQuadrotor.step`
 runs every controller step ``dt`` (5 ms by default), fused into one call:
 
-1. the position outer loop (docs/ch03-quadrotor.md §6, :func:`refswarm.agents.control.position.
-   attitude_targets`) and the desired reference input ``r_s,d = [phi_c, theta_c, psi_d, z_d]``;
+1. the position outer loop (docs/ch03-quadrotor.md §6,
+   :func:`refswarm.agents.control.position.attitude_targets`) and the desired reference input
+   ``r_s,d = [phi_c, theta_c, psi_d, z_d]``;
 2. the Theorem 3.3.1 controller in reference form R12
    (:class:`refswarm.agents.control.quadrotor.QuadrotorController`: reference (3.15) with the
    input lag, errors (3.24)-(3.25), DSC filters (3.27), (3.32), the adaptive laws (3.30),
@@ -12,8 +13,13 @@ runs every controller step ``dt`` (5 ms by default), fused into one call:
 3. the sampled amplitude/rate box of the PWM^2 command and, when the command leaves it, the
    affine map ``p2 = h0 + H1 r_s`` (docs/ch03-quadrotor.md §3.10) and the reshaped reference
    input of the limit mode (``reshape``, ``reshape-exact``, ``clip``; ``none`` applies no box);
-4. the zero-order-hold step: RK4 of the plant (3.4)-(3.13) (:meth:`refswarm.dynamics.quadrotor.
-   Quadrotor.step_held`), Euler for the controller state, the held command stored.
+4. the zero-order-hold step: RK4 of the plant (3.4)-(3.13)
+   (:meth:`refswarm.dynamics.quadrotor.Quadrotor.step_held`), Euler for the controller state,
+   the held command stored.
+
+:func:`quadrotor_steps` runs the several steps of one team-reference tick in one call (what
+:class:`refswarm.agents.vehicle_kinds.QuadrotorMover` uses), with the command statistics the
+mover reports; it gives the bits of as many :func:`quadrotor_tick` calls.
 
 The Python forms stay the one general implementation (reproductions, signals, R8) and the test
 oracle of this kernel (``FlyableQuadrotor(..., compiled=False)``); the kernel repeats them
