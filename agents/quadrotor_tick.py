@@ -606,8 +606,11 @@ def quadrotor_steps(z, rows, qc, m, stats, info):  # pragma: no cover - compiled
 
 
 def warm_up() -> None:
-    """Compile (or load from the cache) once: two steps of the default flyable vehicle."""
+    """Compile (or load from the cache) once: a step of the default flyable vehicle and a
+    tick of the default quadrotor mover."""
     from refswarm.agents.quadrotor_flight import FlyableQuadrotor, Setpoint, flyable_configuration
+    from refswarm.agents.vehicle_kinds import Setpoint as TeamSetpoint
+    from refswarm.agents.vehicle_kinds import make_mover
     from refswarm.dynamics.quadrotor import Quadrotor, QuadrotorParams, hover_state
 
     nominal = QuadrotorParams(convention="P")
@@ -615,7 +618,8 @@ def warm_up() -> None:
         flyable_configuration(nominal), Quadrotor(nominal), hover_state(nominal, (0, 0, -1.0))
     )
     veh.step(Setpoint(np.array([5.0, 0.0, -3.0])))
-    veh.step(Setpoint(np.array([5.0, 0.0, -3.0])))
+    sp = TeamSetpoint(np.zeros(2), np.array([1.0, 0.0]), np.zeros(2), np.zeros(2))
+    make_mover("quadrotor", 2, np.zeros(2), np.array([1.0, 0.0]), {}).step(sp, 0.01, sp)
 
 
 __all__ = ["N_INFO", "N_STATE", "pack_constants", "quadrotor_steps", "quadrotor_tick", "warm_up"]

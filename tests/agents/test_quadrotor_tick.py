@@ -218,3 +218,18 @@ def test_the_fused_mover_tick_gives_the_bits_of_single_compiled_steps():
     counters = ("limited_steps", "saturation_violations", "p2_min", "p2_max_seen", "p2_rate_max")
     assert [getattr(fused, c) for c in counters] == [getattr(loop, c) for c in counters]
     assert fused.limited_steps > 10
+
+
+def test_a_failing_fused_tick_raises_like_the_oracle_and_keeps_the_state():
+    new = QuadrotorMover(2, np.zeros(2), np.zeros(2), {})
+    old = QuadrotorMover(2, np.zeros(2), np.zeros(2), {})
+    old.vehicle = FlyableQuadrotor(old.cfg, old.vehicle.plant, old.vehicle.x.copy(), compiled=False)
+    for mv in (new, old):
+        mv.vehicle.state[3] = 1.45  # |cos(phi) cos(theta)| = 0.12 < cos_min = 0.2
+    z = new.vehicle.state.copy()
+    sp = TeamSetpoint(np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2))
+    for mv in (new, old):
+        with pytest.raises(SingularAttitude):
+            mv.step(sp, 0.01, sp)
+    assert np.array_equal(new.vehicle.state, z) and new.vehicle.t == 0.0
+    assert (new.limited_steps, new.p2_rate_max) == (old.limited_steps, old.p2_rate_max) == (0, 0.0)
