@@ -159,6 +159,33 @@ def kind_rows() -> None:
         f"  {'quadrotor mover tick (10 ms, 2 steps)':36s} {mo:7.1f} us {mc:7.1f} us"
         f" {mo / mc:8.1f}x {1e4 / mc:11.0f}x"
     )
+    quadrotor_mission_row()
+
+
+def quadrotor_mission_row(duration_s: float = 10.0) -> None:
+    """The bundled target-detection-quadrotor mission in one process: per-vehicle real-time
+    factor per CPU second with the numpy step (the oracle) and with the compiled step."""
+    from refswarm.agents.quadrotor_flight import FlyableQuadrotor
+    from refswarm.missions.build import build
+    from refswarm.missions.loader import load
+    from refswarm.missions.runner import run
+
+    path = LIBRARY / "target-detection-quadrotor.yaml"
+    out = {}
+    for label in ("numpy", "compiled"):
+        m, lines, _ = load(path)
+        scn = build(m, lines, str(path), Overrides(duration_s=duration_s))
+        if label == "numpy":
+            for v in scn.vehicles:
+                q = v.mover.vehicle
+                v.mover.vehicle = FlyableQuadrotor(q.config, q.plant, q.x.copy(), compiled=False)
+        c0 = time.process_time()
+        run(scn)
+        out[label] = duration_s * len(scn.vehicles) / (time.process_time() - c0)
+    print(
+        f"  {'target-detection-quadrotor, per vehicle':36s} x{out['numpy']:5.0f} (numpy step) "
+        f"x{out['compiled']:5.0f} (compiled) real time per CPU second, in process"
+    )
 
 
 def auv_mission_row(duration_s: float = 10.0) -> None:
