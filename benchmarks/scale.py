@@ -10,7 +10,8 @@ Run from the repository root (``--quick`` skips the 64-vehicle and the 256-teamm
    rounds, CPU seconds per step (``time.process_time``), largest state difference.
 2. Vehicle-kind ticks: the point mass (full state and position-only) and ``auv`` Python steps
    (the test oracles, ``tests/agents/pointmass_oracle.py``, ``auv_oracle.py``) beside the
-   compiled ticks; the flyable quadrotor at 5 ms (not compiled: one column).
+   compiled ticks; the flyable quadrotor's 5 ms step (numpy oracle ``compiled=False`` beside
+   the compiled kernel, ``benchmarks/quadrotor_step.py``) and its mover's 10 ms tick.
 3. Chapter 2 closed loop (Example 2.5.2, 20 s) fixed-step RK4, numpy loop and compiled loop,
    and the compiled Dormand-Prince 5(4) loop with SciPy's error control
    (``refswarm.agents.closed_loop_kernel.run_spacecraft_adaptive``), vs ``solve_ivp`` RK45 on
@@ -146,13 +147,46 @@ def kind_rows() -> None:
         f"  {'auv (10 ms)':36s} {o:7.1f} us {c:7.1f} us {o / c:8.1f}x {1e4 / c:11.0f}x (goal >= 100x)"
     )
     auv_mission_row()
-    from quadrotor_step import _vehicle, circle_setpoint
+    from quadrotor_step import GOAL_US, step_costs
 
-    q = _vehicle(0.005)
-    fsp = circle_setpoint(0.0)
-    us = cpu_per_call(lambda: q.step(fsp)) * 1e6
+    us = step_costs(0.005, steps=600)
+    o, c = us["numpy step"], us["compiled step"]
+    met = "met" if c <= GOAL_US else "NOT met"
     print(
-        f"  {'flyable quadrotor step (5 ms), numpy':36s} {us:7.1f} us  (goal <= 10 us; not compiled)"
+        f"  {'flyable quadrotor step (5 ms)':36s} {o:7.1f} us {c:7.1f} us {o / c:8.1f}x"
+        f" {5e3 / c:11.0f}x (goal <= {GOAL_US:.0f} us: {met})"
+    )
+    mo, mc = us["mover tick (10 ms), numpy"], us["mover tick (10 ms), compiled"]
+    print(
+        f"  {'quadrotor mover tick (10 ms, 2 steps)':36s} {mo:7.1f} us {mc:7.1f} us"
+        f" {mo / mc:8.1f}x {1e4 / mc:11.0f}x"
+    )
+    quadrotor_mission_row()
+
+
+def quadrotor_mission_row(duration_s: float = 10.0) -> None:
+    """The bundled target-detection-quadrotor mission in one process: per-vehicle real-time
+    factor per CPU second with the numpy step (the oracle) and with the compiled step."""
+    from refswarm.agents.quadrotor_flight import FlyableQuadrotor
+    from refswarm.missions.build import build
+    from refswarm.missions.loader import load
+    from refswarm.missions.runner import run
+
+    path = LIBRARY / "target-detection-quadrotor.yaml"
+    out = {}
+    for label in ("numpy", "compiled"):
+        m, lines, _ = load(path)
+        scn = build(m, lines, str(path), Overrides(duration_s=duration_s))
+        if label == "numpy":
+            for v in scn.vehicles:
+                q = v.mover.vehicle
+                v.mover.vehicle = FlyableQuadrotor(q.config, q.plant, q.x.copy(), compiled=False)
+        c0 = time.process_time()
+        run(scn)
+        out[label] = duration_s * len(scn.vehicles) / (time.process_time() - c0)
+    print(
+        f"  {'target-detection-quadrotor, per vehicle':36s} x{out['numpy']:5.0f} (numpy step) "
+        f"x{out['compiled']:5.0f} (compiled) real time per CPU second, in process"
     )
 
 
