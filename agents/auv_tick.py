@@ -240,6 +240,7 @@ def auv_tick(z, held, lp, th, h, substeps, out):  # pragma: no cover - compiled
 
 def warm_up() -> None:
     """Compile (or load from the cache) once: one tick of a default vehicle."""
+    import refswarm.agents.auv_kind  # noqa: F401 - registers the "auv" kind
     from refswarm.agents.vehicle_kinds import Setpoint, make_mover
 
     sp = Setpoint(np.zeros(2), np.array([1.0, 0.0]), np.zeros(2), np.zeros(2))
