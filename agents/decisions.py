@@ -13,6 +13,10 @@ decision maker turns events into global decisions:
   declared by the lowest-id vehicle still present.  Conflicts are resolved by the total
   order of the log and the tasks' guards (docs/ch10-cooperative.md §4.3 rule 7).
 
+A vehicle declared lost that is heard again (its ``vehicle_back`` report, which carries its
+actual state) is declared back by the same authority that declares losses: the Master, or
+the lowest-id vehicle present other than the returner (docs/ch10-cooperative.md §1.8).
+
 Decisions that consult the team ("the two closest to the target") read the issuer's
 canonical replica at the stamp, so they are reproducible from the log (docs/ch10-cooperative.md §4.3 rule 2).
 """
@@ -26,6 +30,7 @@ import numpy as np
 from refswarm.comms.messages import (
     EVENT_TARGET_DETECTED,
     EVENT_TARGET_REACHED,
+    EVENT_VEHICLE_BACK,
     EVENT_VEHICLE_LOST,
     Decision,
 )
@@ -37,6 +42,7 @@ EVENTS = {
     "target_detected": EVENT_TARGET_DETECTED,
     "target_reached": EVENT_TARGET_REACHED,
     "vehicle_lost": EVENT_VEHICLE_LOST,
+    "vehicle_back": EVENT_VEHICLE_BACK,
 }
 
 
@@ -94,6 +100,7 @@ class DecisionMaker:
     def __post_init__(self) -> None:
         if self.mode not in ("centralized", "decentralized"):
             raise ValueError(f"decision mode must be centralized or decentralized, got {self.mode}")
+        self.first_master = self.master
 
     def authority(self, issuer: int, ids) -> int:
         """Who issues what ``issuer`` would: itself, or the lowest live id once it is lost."""
@@ -110,6 +117,14 @@ class DecisionMaker:
             return True
         return False
 
+    def restore(self, vid: int, ids) -> bool:
+        """``vid`` was declared back (its decision is in my log); authority returns to the
+        mission's Master if it is present again.  Returns True if the Master changed."""
+        self.lost.discard(vid)
+        master = self.authority(self.first_master, ids)
+        changed, self.master = master != self.master, master
+        return changed
+
     def rule_for(self, event: int) -> EventRule | None:
         for r in self.rules:
             if r.event == event:
@@ -124,6 +139,8 @@ class DecisionMaker:
             return investigation_issuer
         if ev.event == EVENT_VEHICLE_LOST:
             return min(alive | {self.me})
+        if ev.event == EVENT_VEHICLE_BACK:
+            return min((alive - {ev.ref}) | {self.me})
         return self.me
 
     def post(self, ev: LocalEvent) -> None:
@@ -156,6 +173,7 @@ class DecisionMaker:
         for task, route, vehicles, lead in asked:
             out.append(Decision(self.me, seq(), task, k + lead, 0, None, vehicles, route))
         queue, self._queue = self._queue, []
+        changed: set[int] = set()  # vehicles declared lost or back in this call
         for ev in queue:
             rule = self.rule_for(ev.event)
             if rule is None:
@@ -172,10 +190,35 @@ class DecisionMaker:
             elif ev.event == EVENT_TARGET_REACHED:
                 self._reached.setdefault(ev.ref, set()).add(ev.witness)
             elif ev.event == EVENT_VEHICLE_LOST:
-                if (rule.task, ev.ref) in self._done or _decided(replica, rule.task, ev.ref):
-                    continue
-                self._done.add((rule.task, ev.ref))
+                if ev.ref in changed or declared_lost(replica, ev.ref, rule.task, self.back_task):
+                    continue  # already lost (by my decision or a teammate's)
+                changed.add(ev.ref)
                 out.append(Decision(self.me, seq(), rule.task, stamp, ev.ref, None, (ev.ref,)))
+            elif ev.event == EVENT_VEHICLE_BACK:
+                lost_rule = self.rule_for(EVENT_VEHICLE_LOST)
+                d = replica.plan.dim
+                if lost_rule is None or ev.point is None or len(ev.point) != 2 * d:
+                    continue
+                if ev.ref in changed or not declared_lost(
+                    replica, ev.ref, lost_rule.task, rule.task
+                ):
+                    continue  # never declared lost (an outage shorter than the lease), or back
+                changed.add(ev.ref)
+                # after the loss in the total order, even if the loss is stamped ahead
+                stamp = max(
+                    stamp,
+                    1
+                    + max(
+                        dd.tick
+                        for dd in replica.log
+                        if dd.ref == ev.ref and dd.task == lost_rule.task
+                    ),
+                )
+                x = np.asarray(ev.point, dtype=float)
+                # its reported state, carried straight on to the stamp (§1.8)
+                ahead = (stamp - ev.tick) * replica.plan.dt
+                state = np.concatenate([x[:d] + ahead * x[d:], x[d:]])
+                out.append(Decision(self.me, seq(), rule.task, stamp, ev.ref, state, (ev.ref,)))
         out += self._reevaluate(k, replica, seq, measured)
         return out
 
@@ -194,16 +237,58 @@ class DecisionMaker:
             inv = investigators(replica, ref)
             if inv is None:
                 continue
-            alive = {v for v in inv if state.active[replica.plan.index[v]] and v not in self.lost}
+            # an investigator lost since the investigation has lost its role, back or not
+            gone = lost_since(
+                replica, _investigation(replica, ref), self.rule_for(EVENT_VEHICLE_LOST)
+            )
+            alive = {
+                v
+                for v in inv
+                if state.active[replica.plan.index[v]] and v not in self.lost and v not in gone
+            }
             if alive <= got:
                 self._done.add((rule.task, ref))
                 stamp = k + self.lead(rule.lead_ticks, measured)
                 out.append(Decision(self.me, seq(), rule.task, stamp, ref, None, inv))
         return out
 
+    @property
+    def back_task(self) -> int | None:
+        """Task number of the ``vehicle_back`` rule (None: a lost vehicle stays lost)."""
+        rule = self.rule_for(EVENT_VEHICLE_BACK)
+        return None if rule is None else rule.task
+
 
 def _decided(replica, task: int, ref: int) -> bool:
     return any(d.task == task and d.ref == ref for d in replica.log)
+
+
+def declared_lost(replica, vid: int, lost_task: int, back_task: int | None) -> bool:
+    """In log order, the last ``lost_task`` / ``back_task`` decision about ``vid`` is a loss."""
+    last = False
+    for d in replica.log:
+        if d.ref != vid:
+            continue
+        if d.task == lost_task:
+            last = True
+        elif back_task is not None and d.task == back_task:
+            last = False
+    return last
+
+
+def _investigation(replica, ref: int) -> Decision | None:
+    task = getattr(replica, "investigate_task", None)
+    for d in replica.log:
+        if d.task == task and d.ref == ref:
+            return d
+    return None
+
+
+def lost_since(replica, dec: Decision | None, lost_rule) -> set[int]:
+    """Vehicles declared lost in decisions stamped at or after ``dec``'s stamp."""
+    if dec is None or lost_rule is None:
+        return set()
+    return {d.ref for d in replica.log if d.task == lost_rule.task and d.tick >= dec.tick}
 
 
 def closest(replica, point: np.ndarray, count: int, at: int | None = None) -> tuple[int, ...]:
@@ -242,6 +327,7 @@ __all__ = [
     "LocalEvent",
     "TimedRule",
     "closest",
+    "declared_lost",
     "investigation_issuer",
     "investigators",
 ]

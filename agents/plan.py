@@ -8,7 +8,9 @@ stamp is ``<= k`` (docs/ch10-cooperative.md §4.2), computed by :func:`apply_dec
 
 A task is a list of :class:`Action`: assign trajectories to a set of vehicles (task switch,
 subset assignment), ramp ``beta`` (the spacing change of §10.3.1), scale ``beta`` inside a
-subset (the investigators' ``beta_inv`` of §3.3), or deactivate vehicles (vehicle lost, §1.7).
+subset (the investigators' ``beta_inv`` of §3.3), deactivate vehicles (vehicle lost, §1.7) or
+reactivate them (a lost vehicle heard again, docs/ch10-cooperative.md §1.8: its reference state
+is reset at the stamp to the state the decision carries, :func:`rejoined`).
 """
 
 from __future__ import annotations
@@ -23,6 +25,10 @@ from refswarm.agents.route_task import ROUTE_TASK, apply_route
 from refswarm.comms.messages import Decision
 from refswarm.dynamics.team_reference import ReferenceParameters
 from refswarm.dynamics.trajectories import Blend, Trajectory, log_ramp, smoothstep5
+
+#: Pair repulsion (m/s^2) a returning vehicle's reference may start with (about twice the
+#: oscillator's pull w0^2 |e| at 1 m from its desired point), see :func:`rejoin_distance`.
+REJOIN_FORCE = 1.0
 
 #: A trajectory factory: (vehicle index, payload point or None) -> trajectory.
 TrajectoryFactory = Callable[[int, "np.ndarray | None"], Trajectory]
@@ -43,6 +49,7 @@ class Action:
     ramp_s: float = 0.0
     pair_beta_scale: float | None = None
     deactivate: bool = False
+    reactivate: bool = False
 
 
 @dataclass(frozen=True)
@@ -166,8 +173,10 @@ class MissionState:
         return np.exp(np.log(S0) + (np.log(S1) - np.log(S0)) * u)
 
 
-def _select(spec, dec: Decision, plan: TeamPlan, state: MissionState) -> list[int]:
+def _select(spec, dec: Decision, plan: TeamPlan, state: MissionState, back=False) -> list[int]:
     payload = [plan.index[v] for v in dec.vehicles if v in plan.index]
+    if back:  # a reactivation acts on the payload's vehicles that are lost, and only on them
+        return [i for i in payload if not state.active[i]]
     if spec == "all":
         return [i for i in range(plan.n) if state.active[i]]
     if spec == "payload":
@@ -192,12 +201,16 @@ def apply_decision(state: MissionState, dec: Decision, plan: TeamPlan) -> Missio
     guard = (dec.task, dec.ref)
     if task.once_per_ref and guard in state.handled:
         return state
+    if any(a.reactivate for a in task.actions) and not any(
+        not state.active[plan.index[v]] for v in dec.vehicles if v in plan.index
+    ):
+        return state  # "back" for a vehicle that is not lost: nothing happens
     t = dec.tick * plan.dt
     new = state.copy()
     new.handled = state.handled | {guard}
     point = None if dec.point is None else np.array(dec.point, dtype=float)
     for act in task.actions:
-        sel = _select(act.vehicles, dec, plan, state)
+        sel = _select(act.vehicles, dec, plan, state, back=act.reactivate)
         if act.trajectory is not None:
             for i in sel:
                 old = new.traj[i]
@@ -216,12 +229,94 @@ def apply_decision(state: MissionState, dec: Decision, plan: TeamPlan) -> Missio
             new.scale_ramp = (t, act.ramp_s, S0, S1) if act.ramp_s > 0 else None
         if act.deactivate:
             new.active[sel] = False
+            new.handled = _clear(new.handled, plan, dec, "reactivate")
+        if act.reactivate:
+            new.active[sel] = True
+            new.handled = _clear(new.handled, plan, dec, "deactivate")
     new._refresh()
     return new
+
+
+def _clear(handled: frozenset, plan: TeamPlan, dec: Decision, kind: str) -> frozenset:
+    """A loss ends a vehicle's "back" and a return ends its loss: the guards of the opposite
+    tasks for the payload's vehicles are lifted, so that it can be lost (and back) again."""
+    opposite = {n for n, t in plan.tasks.items() if any(getattr(a, kind) for a in t.actions)}
+    drop = {(n, v) for n in opposite for v in dec.vehicles}
+    return handled - drop if drop & handled else handled
+
+
+def rejoined(
+    before: MissionState, after: MissionState, dec: Decision, plan: TeamPlan, X: np.ndarray
+) -> list[tuple[int, np.ndarray]]:
+    """Rows ``(index, state)`` whose reference state a decision resets at its stamp: the
+    vehicles it made active again, to the state it carries (``point`` = position, velocity,
+    2 dim numbers), the position moved clear of the active references ``X`` (at the stamp)
+    by :func:`clear_of` (docs/ch10-cooperative.md §1.8).  Empty for every other decision."""
+    if after is before or dec.point is None or len(dec.point) != 2 * plan.dim:
+        return []
+    back = np.flatnonzero(after.active & ~before.active)
+    if back.size == 0:
+        return []
+    d = plan.dim
+    t = dec.tick * plan.dt
+    beta = after.beta_scalar(t) * after.pair_scale(t)
+    out = []
+    for i in back:
+        x = np.array(dec.point, dtype=float)
+        others = [j for j in range(plan.n) if after.active[j] and j != i]
+        spacing = [rejoin_distance(plan.params.alpha, float(beta[i, j])) for j in others]
+        x[:d] = clear_of(x[:d], X[others, :d], spacing)
+        out.append((int(i), x))
+    return out
+
+
+def rejoin_distance(alpha: float, beta: float, force: float | None = None) -> float:
+    """Distance at which the pair law (10.7) ``alpha/d^6 + beta/d^12`` repels with ``force``
+    (default :data:`REJOIN_FORCE`): the positive root of ``F x^2 - alpha x - beta = 0``,
+    ``x = d^6``.  With the defaults 0.89 m (beta 0.5; equilibrium spacing 0.95 m), 1.89 m
+    (beta 2048; 2.00 m), 0.69 m (an investigator pair, beta 0.0625)."""
+    f = REJOIN_FORCE if force is None else force
+    x = (alpha + math.sqrt(alpha * alpha + 4.0 * f * beta)) / (2.0 * f)
+    return x ** (1.0 / 6.0)
+
+
+def clear_of(p: np.ndarray, others: np.ndarray, spacing, passes: int = 4) -> np.ndarray:
+    """``p`` moved, if needed, to at least ``spacing[j]`` from every ``others[j]``: radially
+    away from each one too close, in index order, ``passes`` times (deterministic, pure).
+
+    A returning vehicle's reference restarts at its reported position; within the repulsive
+    core of a teammate's reference (10.7) a full-strength pair force would launch both (below
+    about 0.55 m RK4 at 0.01 s is not even stable, §2.4).  Its setpoint glides to the moved
+    reference (§4.3 rule 4) instead."""
+    p = np.array(p, dtype=float)
+    for _ in range(passes):
+        moved = False
+        for j in range(others.shape[0]):
+            e = p - others[j]
+            dist = math.sqrt(float(e @ e))
+            r = spacing[j]
+            if dist >= r:
+                continue
+            u = e / dist if dist > 1e-9 else np.eye(p.size)[0]
+            p = others[j] + r * u
+            moved = True
+        if not moved:
+            break
+    return p
 
 
 def lead_ticks(seconds: float, dt: float) -> int:
     return int(math.ceil(seconds / dt - 1e-9))
 
 
-__all__ = ["Action", "MissionState", "TaskDef", "TeamPlan", "apply_decision", "lead_ticks"]
+__all__ = [
+    "Action",
+    "MissionState",
+    "TaskDef",
+    "TeamPlan",
+    "apply_decision",
+    "lead_ticks",
+    "clear_of",
+    "rejoin_distance",
+    "rejoined",
+]

@@ -24,7 +24,7 @@ import bisect
 
 import numpy as np
 
-from refswarm.agents.plan import MissionState, TeamPlan, apply_decision
+from refswarm.agents.plan import MissionState, TeamPlan, apply_decision, rejoined
 from refswarm.comms.messages import Decision, quantised_digest
 from refswarm.dynamics.team_reference import team_steps
 from refswarm.dynamics.trajectory_kernel import encode
@@ -52,6 +52,10 @@ class Replica:
         self.diverged = False
         self.stale = 0
         self.replayed_ticks = 0
+        # rows a "back" decision reset at its stamp: index -> accumulated jump (read and
+        # cleared by the vehicle that owns the row, to keep its setpoint continuous)
+        self.jumps: dict[int, np.ndarray] = {}
+        self.rejoins: dict[tuple[int, int], int] = {}  # (stamp, vehicle index) -> 1
         d = plan.dim
         self._obst = np.ascontiguousarray(plan.obstacles, dtype=float).reshape(-1, d)
         self._gains = plan.params.gains
@@ -86,7 +90,14 @@ class Replica:
         """Fold the decisions stamped exactly ``k`` into the mission state."""
         i = bisect.bisect_left(self._orders, (self.k, -1, -1))
         while i < len(self.log) and self.log[i].tick == self.k:
-            self.state = apply_decision(self.state, self.log[i], self.plan)
+            before = self.state
+            self.state = apply_decision(before, self.log[i], self.plan)
+            for row, x in rejoined(before, self.state, self.log[i], self.plan, self.X):
+                # a vehicle back in the team: its reference restarts from the state the
+                # decision carries (docs/ch10-cooperative.md §1.8), X[k] is overwritten
+                self.jumps[row] = self.jumps.get(row, 0.0) + (x - self.X[row])
+                self.X[row] = x
+                self.rejoins[(self.k, row)] = 1
             i += 1
 
     def _run(self, nsteps: int) -> None:
@@ -195,6 +206,8 @@ class Replica:
         ahead._hist = np.empty((2,) + self.X.shape)
         ahead._hist[self.k % 2] = self.X
         ahead.acc = self.acc.copy()
+        ahead.jumps = {}
+        ahead.rejoins = {}
         ahead._prog_M = None
         ahead.advance_to(k)
         return ahead.positions().copy()

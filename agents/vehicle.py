@@ -36,6 +36,7 @@ from refswarm.comms.messages import (
     EVENT_LOG_REQUEST,
     EVENT_TARGET_DETECTED,
     EVENT_TARGET_REACHED,
+    EVENT_VEHICLE_BACK,
     EVENT_VEHICLE_LOST,
     KIND_REPORT,
     Checksum,
@@ -93,6 +94,9 @@ class SetpointBlend:
         self.cv = np.zeros(self.dim)
         self._idle = True  # c = c' = 0: nothing to integrate (most ticks of most runs)
         self._zero_accel = self._A[1, 0] * self.c + self._A[1, 1] * self.cv
+        # hold: keep the offset c, only damp its rate (c'' = -2 w c'), while the vehicle's own
+        # reference is inactive in its replica (declared lost, not yet back: §1.8)
+        self.hold = False
 
     def jump(self, dp: np.ndarray, dv: np.ndarray) -> None:
         self.c = self.c - dp
@@ -102,10 +106,17 @@ class SetpointBlend:
     def accel(self) -> np.ndarray:
         if self._idle:
             return self._zero_accel
+        if self.hold:
+            return self._A[1, 1] * self.cv
         return self._A[1, 0] * self.c + self._A[1, 1] * self.cv
 
     def step(self) -> None:
         if self._idle:
+            return
+        if self.hold:
+            r = -self._A[1, 1]  # 2 zeta w
+            q = math.exp(-r * self.dt)
+            self.c, self.cv = self.c + self.cv * ((1.0 - q) / r), self.cv * q
             return
         E = self._E
         if E is None:
@@ -154,6 +165,7 @@ class Vehicle:
         self.reached: set[int] = set()
         self.alive_peers = set(plan.ids) - {vid}
         self.lost = False
+        self.cut_off = False  # my own link is down (an outage): I hear nobody
         self.checksum_period = checksum_period
         self.ignore_stamps = ignore_stamps  # ablation only: apply late decisions at receipt
         self.checksum_mismatches = 0
@@ -177,7 +189,11 @@ class Vehicle:
         rep = self.replica
         msgs, presence = self.channel.poll(k)
         for ev in presence:
-            if not ev.alive:
+            if ev.vehicle == self.id:
+                self._own_link(ev.alive, k)
+            elif ev.alive:
+                self.alive_peers.add(ev.vehicle)  # heard again: the back report decides
+            else:
                 self.alive_peers.discard(ev.vehicle)
                 old_master = self.decider.master
                 if self.decider.lose(ev.vehicle, rep.plan.ids):
@@ -193,16 +209,23 @@ class Vehicle:
             elif isinstance(msg, Report) and msg.event == EVENT_LOG_REQUEST:
                 for dec in rep.log:  # catch-up: my decision log, to the vehicle that asked
                     self.channel.send_copy(dec, k, {msg.issuer})
+            elif isinstance(msg, Report) and msg.event == EVENT_VEHICLE_BACK:
+                self._heard_back(msg)
             elif isinstance(msg, Report):
                 self.decider.post(LocalEvent(msg.event, msg.ref, msg.tick, msg.issuer, msg.point))
             elif isinstance(msg, Checksum):
                 self._compare_checksum(msg)
         self._sense(k)
         issued = self.decider.decide(k, rep, self.channel.next_seq, self.channel.lead_ticks)
+        back_task = self.decider.back_task
         for dec in issued:
             self.issued.append(dec)
             self._receive_decision(dec, k)
             self.channel.send(dec, k, due=dec.tick)
+            if dec.task == back_task and dec.point is not None:
+                for old in rep.log:  # what the returner missed (catch-up, its replay)
+                    if old.key != dec.key:
+                        self.channel.send_copy(old, k, {dec.ref})
         for msg in msgs:  # a decision that acts on a report acknowledges it (it is repaired)
             if isinstance(msg, Report) and msg.event != EVENT_LOG_REQUEST and self._answered(msg):
                 self.channel.answer(KIND_REPORT, msg.issuer, msg.seq)
@@ -211,6 +234,11 @@ class Vehicle:
         self.channel.service(k)
         # reference k -> k+1; the setpoint of tick k uses the acceleration at X[k]
         rep.step()
+        jump = rep.jumps.pop(self.i, None)
+        rep.jumps.clear()
+        if jump is not None:  # I am back: my reference restarts from my reported state
+            self.blend.jump(jump[: self.dim], jump[self.dim :])
+        self.blend.hold = not rep.state.active[self.i]
         sp_k = self._setpoint_at_k(rep.acc[self.i])
         self.blend.step()
         p1, v1 = self._own()
@@ -233,6 +261,10 @@ class Vehicle:
             dec = replace(dec, tick=k)
         before = self.replica.X[self.i].copy()
         status = self.replica.insert(dec)
+        if status != "duplicate" and dec.task == self.decider.back_task:
+            old_master = self.decider.master
+            if self.decider.restore(dec.ref, self.replica.plan.ids):
+                self._hand_over(old_master, k)
         if status == STALE:
             # older than my history: rebuild from the start, and ask its issuer for the log
             self.replica.rebuild([dec])
@@ -242,6 +274,7 @@ class Vehicle:
                 self.id, self.channel.next_seq(), EVENT_LOG_REQUEST, k, 0, None, (dec.issuer,)
             )
             self.channel.send(ask, k, to={dec.issuer})
+        self.replica.jumps.clear()  # a replay's jumps are in the delta below
         self.applied.append(
             ApplyRecord(self.id, dec.issuer, dec.seq, dec.task, dec.tick, k, status)
         )
@@ -252,6 +285,26 @@ class Vehicle:
             for rep in self.reports_sent:
                 if rep.event != EVENT_VEHICLE_LOST and self._answered(rep):
                     self.channel.settle(KIND_REPORT, rep.seq)
+
+    def _own_link(self, alive: bool, k: int) -> None:
+        """My own link went down (an outage) or came back.  Back, I tell the team where I am
+        (my actual state): if it declared me lost, its decision maker declares me back."""
+        self.cut_off = not alive
+        if not alive or self.decider.rule_for(EVENT_VEHICLE_BACK) is None:
+            return
+        state = tuple(np.concatenate([self.mover.position(), self.mover.velocity()]))
+        rep = Report(self.id, self.channel.next_seq(), EVENT_VEHICLE_BACK, k, self.id, state)
+        self.reports_sent.append(rep)
+        self.channel.send(rep, k)
+
+    def _heard_back(self, msg: Report) -> None:
+        """A teammate's back report: it is present again; the authority decides."""
+        v = msg.issuer
+        self.alive_peers.add(v)
+        self.channel.rejoin(v)
+        ev = LocalEvent(EVENT_VEHICLE_BACK, v, msg.tick, v, msg.point)
+        if self.decider.addressee(ev, None, self.alive_peers) == self.id:
+            self.decider.post(ev)
 
     def _local(self, ev: LocalEvent, k: int) -> None:
         """Route a witnessed event: decide here, or report it to the decision maker."""
@@ -277,6 +330,12 @@ class Vehicle:
         if rep.event == EVENT_TARGET_DETECTED:
             task = self.replica.investigate_task
             return any(d.task == task and d.ref == rep.ref for d in self.replica.log)
+        if rep.event == EVENT_VEHICLE_BACK:
+            task = self.decider.back_task
+            return any(
+                d.task == task and d.ref == rep.issuer and d.tick >= rep.tick
+                for d in self.replica.log
+            )
         if rep.event == EVENT_TARGET_REACHED:
             rule = self.decider.rule_for(EVENT_TARGET_REACHED)
             return rule is not None and any(

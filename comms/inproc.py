@@ -3,7 +3,7 @@
 Messages published at tick ``k`` are queued at every other live endpoint with the arrival tick
 drawn by :class:`refswarm.comms.link.LinkModel` for that directed link (or dropped).  Presence changes
 (a vehicle closes its endpoint) reach the others after the link's base delay, as a liveliness
-token would.  ``inject`` lets a test play an outsider that is not a team member (forged or
+token would; an outage's lost and back changes are scheduled when an endpoint opens.  ``inject`` lets a test play an outsider that is not a team member (forged or
 malformed traffic); injected bytes are not team traffic and are not counted.
 """
 
@@ -55,6 +55,9 @@ class InProcTransport:
     def open_endpoint(self, vehicle_id: int) -> InProcEndpoint:
         ep = InProcEndpoint(self, vehicle_id)
         self.endpoints[int(vehicle_id)] = ep
+        for change in self.links.presence_changes(int(vehicle_id)):  # outages (link.py)
+            self._order += 1
+            heapq.heappush(ep._presence, (change.tick, self._order, change))
         return ep
 
     def _push(self, ep: InProcEndpoint, arrival: int, src: int, data: bytes) -> None:

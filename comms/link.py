@@ -11,6 +11,9 @@ added to the delay) and a loss process:
   traffic, so a burst swallows every copy sent during it (docs/reliable-delivery.md).
 
 A partition schedule (:class:`Cut`) drops every message sent on a cut link during its window.
+An :class:`Outage` is one vehicle's link down: nothing it sends or is sent during the window
+arrives, and, unlike a partition, its liveliness lapses: its teammates see it lost ``lease_s``
+after the outage starts and present again when it ends (:meth:`LinkModel.presence_changes`).
 Every draw comes from a generator seeded by ``(mission seed, src, dst, n)`` where ``n`` counts
 the messages seen on that link (the time-based chain by ``(seed, src, dst, period)``), so the
 outcome depends only on the mission seed and the message order on the link.
@@ -26,6 +29,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from refswarm.comms.transport import Presence
 
 
 @dataclass(frozen=True)
@@ -126,6 +131,18 @@ class Cut:
 
 
 @dataclass(frozen=True)
+class Outage:
+    """Vehicle ``vehicle`` has no link from ``t0_s`` to ``t1_s`` (its radio or session is down)."""
+
+    vehicle: int
+    t0_s: float
+    t1_s: float
+
+    def cuts(self, src: int, dst: int, t: float) -> bool:
+        return self.t0_s <= t < self.t1_s and self.vehicle in (src, dst)
+
+
+@dataclass(frozen=True)
 class LinkParameters:
     """Delay (s), jitter (s) and loss of one directed link."""
 
@@ -203,12 +220,16 @@ class LinkModel:
         dt: float,
         overrides: dict[tuple[int, int], LinkParameters] | None = None,
         cuts: tuple[Cut, ...] = (),
+        outages: tuple[Outage, ...] = (),
+        lease_s: float = 2.0,
     ) -> None:
         self.default = default
         self.seed = seed
         self.dt = dt
         self.overrides = dict(overrides or {})
-        self.cuts = tuple(cuts)
+        self.outages = tuple(outages)
+        self.lease_s = float(lease_s)
+        self.cuts = tuple(cuts) + self.outages
         self._links: dict[tuple[int, int], LinkState] = {}
 
     def link(self, src: int, dst: int) -> LinkState:
@@ -223,9 +244,34 @@ class LinkModel:
     def arrival(self, src: int, dst: int, send_tick: int) -> int | None:
         return self.link(src, dst).arrival(send_tick)
 
+    def presence_changes(self, me: int) -> list[Presence]:
+        """The presence changes the outages cause at vehicle ``me``, in tick order.
+
+        A teammate ``v`` whose outage outlasts the lease is seen lost at ``t0 + lease`` and
+        alive again at ``t1 +`` the base delay of the link ``v -> me`` (its liveliness token
+        comes back with its first message).  ``me``'s own outage is local knowledge (its radio
+        or session is down): ``Presence(me, False)`` at ``t0``, ``Presence(me, True)`` at ``t1``.
+        A shorter outage changes nobody's presence (repair covers it).
+        """
+        out = []
+        tick = self._tick
+        for o in self.outages:
+            if o.vehicle == me:
+                out += [Presence(me, False, tick(o.t0_s)), Presence(me, True, tick(o.t1_s))]
+            elif o.t1_s - o.t0_s > self.lease_s:
+                back = tick(o.t1_s) + max(
+                    1, math.ceil(self.link(o.vehicle, me).params.delay_s / self.dt - 1e-9)
+                )
+                lost = tick(o.t0_s + self.lease_s)
+                out += [Presence(o.vehicle, False, lost), Presence(o.vehicle, True, back)]
+        return sorted(out, key=lambda p: (p.tick, p.vehicle, p.alive))
+
+    def _tick(self, t: float) -> int:
+        return int(round(t / self.dt))
+
     @property
     def dropped(self) -> int:
         return sum(s.dropped for s in self._links.values())
 
 
-__all__ = ["Cut", "LinkModel", "LinkParameters", "LinkState", "LossModel", "parse_loss"]
+__all__ = ["Cut", "LinkModel", "Outage", "LinkParameters", "LinkState", "LossModel", "parse_loss"]

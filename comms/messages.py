@@ -21,8 +21,9 @@ Layouts (bytes):
 * State ``S`` (the 10 Hz position broadcast of the bandwidth baseline, never sent):
   kind 1 | run 4 | issuer 1 | tick 4 | position, velocity (dim float32 each) | tag 8
 
-Payload: ``flags 1`` (bit 0-1: point dimension 0/2/3; bit 7: a route follows) ``| point (dim
-float32) | count 1 | vehicle ids (1 each)`` and, with bit 7, a waypoint :class:`Route`:
+Payload: ``flags 1`` (bit 0-1: point dimension 0/2/3; bit 6: a velocity follows the point, a
+*state* ``position, velocity``; bit 7: a route follows) ``| point (dim float32, 2 dim with bit 6)
+| count 1 | vehicle ids (1 each)`` and, with bit 7, a waypoint :class:`Route`:
 ``count 1 | dim 1 | count x (waypoint dim float32 | hold 2 (0.1 s) | speed 2 (cm/s))``, 16 bytes
 a waypoint in 3-D (12 in 2-D), at most :data:`MAX_ROUTE` waypoints (a 10-waypoint route is a
 186-byte decision, as much as 4.4 of the baseline's 42-byte 3-D position broadcasts).
@@ -55,11 +56,13 @@ EVENT_TARGET_DETECTED = 1
 EVENT_TARGET_REACHED = 2
 EVENT_VEHICLE_LOST = 3
 EVENT_LOG_REQUEST = 4  # "send me your decision log" (catch-up after a long outage)
+EVENT_VEHICLE_BACK = 5  # "I was cut off and hear the team again" (payload: my state)
 EVENT_NAMES = {
     EVENT_LOG_REQUEST: "log_request",
     EVENT_TARGET_DETECTED: "target_detected",
     EVENT_TARGET_REACHED: "target_reached",
     EVENT_VEHICLE_LOST: "vehicle_lost",
+    EVENT_VEHICLE_BACK: "vehicle_back",
 }
 
 _HEAD = struct.Struct("<BIBHBIB")  # kind, run, issuer, seq, task/event, tick, ref
@@ -72,6 +75,7 @@ _REPAIR_HEAD = struct.Struct("<BHB")  # kind, tick16, count
 _ROUTE_HEAD = struct.Struct("<BB")  # waypoint count, dimension
 _ROUTE_EXTRA = struct.Struct("<HH")  # hold [0.1 s], speed [cm/s]
 FLAG_ROUTE = 0x80
+FLAG_STATE = 0x40  # the point is a state: position then velocity (2 x dim numbers)
 
 #: Most waypoints in one route decision (a ground station's mission for the team).
 MAX_ROUTE = 100
@@ -235,14 +239,18 @@ class Checksum:
 
 
 def _payload(point, vehicles, route: Route | None = None) -> bytes:
-    dim = 0 if point is None else len(point)
+    size = 0 if point is None else len(point)
+    state = size in (4, 6)
+    dim = size // 2 if state else size
     if dim not in (0, 2, 3):
-        raise MessageError(f"payload point must have 2 or 3 coordinates, got {dim}")
+        raise MessageError(
+            f"payload point must have 2 or 3 coordinates (or 4 or 6: a state), got {size}"
+        )
     if len(vehicles) > 255:
         raise MessageError("too many vehicle ids in payload")
-    out = bytes([dim | (FLAG_ROUTE if route is not None else 0)])
-    if dim:
-        out += struct.pack(f"<{dim}f", *point)
+    out = bytes([dim | (FLAG_ROUTE if route is not None else 0) | (FLAG_STATE if state else 0)])
+    if size:
+        out += struct.pack(f"<{size}f", *point)
     out += bytes([len(vehicles)]) + bytes(vehicles)
     if route is None:
         return out
@@ -275,13 +283,15 @@ def _parse_route(buf: bytes) -> Route:
 def _parse_payload(buf: bytes):
     if len(buf) < 2:
         raise MessageError("payload too short")
-    dim, has_route = buf[0] & ~FLAG_ROUTE, bool(buf[0] & FLAG_ROUTE)
-    if dim not in (0, 2, 3):
+    dim = buf[0] & ~(FLAG_ROUTE | FLAG_STATE)
+    has_route, state = bool(buf[0] & FLAG_ROUTE), bool(buf[0] & FLAG_STATE)
+    if dim not in (0, 2, 3) or (state and not dim):
         raise MessageError(f"bad payload point dimension {dim}")
-    pos = 1 + 4 * dim
+    size = 2 * dim if state else dim
+    pos = 1 + 4 * size
     if len(buf) < pos + 1:
         raise MessageError("payload truncated")
-    point = struct.unpack(f"<{dim}f", buf[1:pos]) if dim else None
+    point = struct.unpack(f"<{size}f", buf[1:pos]) if size else None
     count = buf[pos]
     ids = buf[pos + 1 : pos + 1 + count]
     if len(ids) != count:
@@ -438,6 +448,7 @@ __all__ = [
     "EVENT_TARGET_DETECTED",
     "EVENT_TARGET_REACHED",
     "EVENT_LOG_REQUEST",
+    "EVENT_VEHICLE_BACK",
     "EVENT_VEHICLE_LOST",
     "KIND_ACK",
     "KIND_CHECKSUM",

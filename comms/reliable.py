@@ -164,6 +164,7 @@ class ReliableChannel:
         self.codec = codec
         self.me = endpoint.vehicle_id
         self.members = set(members) - {self.me}
+        self.team = frozenset(self.members)
         self.dt = dt
         self._first = max(1, math.ceil(first_retry_s / dt))
         self._max = max(1, math.ceil(max_interval_s / dt))
@@ -179,6 +180,11 @@ class ReliableChannel:
         self._overheard: set[tuple[int, int]] = set()
         self.counters = ChannelCounters()
         self.seq = 0
+
+    def rejoin(self, vid: int) -> None:
+        """``vid`` is heard again (present after an outage): repair goes to it again."""
+        if vid != self.me and vid in self.team:
+            self.members.add(vid)
 
     def next_seq(self) -> int:
         self.seq = (self.seq + 1) & 0xFFFF
@@ -293,9 +299,13 @@ class ReliableChannel:
         the acks they call for leave in one ack set at the next :meth:`service`."""
         presence = self.ep.presence(tick)
         for ev in presence:
+            if ev.vehicle == self.me:
+                continue  # my own link (an outage): local knowledge, no membership change
             if not ev.alive and ev.vehicle in self.members:
                 self.members.discard(ev.vehicle)
                 self.counters.lost_peers.append(ev.vehicle)
+            elif ev.alive:
+                self.rejoin(ev.vehicle)
         out = []
         for _src, data in self.ep.receive(tick):
             try:

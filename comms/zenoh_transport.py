@@ -114,10 +114,21 @@ class ZenohEndpoint:
         self._held: list[tuple[int, int, bytes]] = []
         self._pub_key = f"team/{self.vehicle_id}"
         self._prefix = bus.key("team/")
+        self._outages_scheduled = False
+        self._schedule_outages()
         bus.listen(bus.key("team/**"), self._on_sample)
 
     def attach_links(self, links: LinkModel) -> None:
         self.links = links
+        self._schedule_outages()
+
+    def _schedule_outages(self) -> None:
+        """The presence changes of the link model's outages (as in the in-process transport)."""
+        if self.links is None or self._outages_scheduled:
+            return
+        self._outages_scheduled = True
+        for j, change in enumerate(self.links.presence_changes(self.vehicle_id)):
+            heapq.heappush(self._presence, (change.tick, -1 - j, change))
 
     # ------------------------------------------------------------------ Zenoh side
     def _on_sample(self, sample) -> None:

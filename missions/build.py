@@ -19,7 +19,7 @@ from refswarm.agents.replica import Replica
 from refswarm.agents.vehicle import Target, Vehicle
 from refswarm.agents.vehicle_kinds import POINTMASS_DEFAULTS, VEHICLE_KINDS, make_mover
 from refswarm.comms.inproc import InProcTransport
-from refswarm.comms.link import Cut, LinkModel, LinkParameters, LossModel, parse_loss
+from refswarm.comms.link import Cut, LinkModel, LinkParameters, LossModel, Outage, parse_loss
 from refswarm.comms.messages import Codec, run_key, run_tag
 from refswarm.comms.reliable import ReliableChannel
 from refswarm.dynamics.team_reference import ReferenceParameters
@@ -680,6 +680,7 @@ def build(
                     ramp_s=act.ramp_s,
                     pair_beta_scale=act.pair_beta_scale,
                     deactivate=act.deactivate,
+                    reactivate=act.reactivate,
                 )
             )
         tasks[task.number] = TaskDef(task.number, task.name, tuple(actions), task.once_per_ref)
@@ -809,7 +810,14 @@ def build(
         if pt.to_s <= pt.from_s:
             raise b.err(("link", "partitions", pi, "to_s"), "to_s must be after from_s")
         cuts.append(Cut(pt.from_s, pt.to_s, frozenset(pt.a), frozenset(pt.b), pt.one_way))
-    links = LinkModel(default, seed, dt, overrides, tuple(cuts))
+    outages = []
+    for oi, o in enumerate(L.outages):
+        if o.vehicle not in ids:
+            raise b.err(("link", "outages", oi, "vehicle"), f"no vehicle with id {o.vehicle}")
+        if o.to_s <= o.from_s:
+            raise b.err(("link", "outages", oi, "to_s"), "to_s must be after from_s")
+        outages.append(Outage(o.vehicle, o.from_s, o.to_s))
+    links = LinkModel(default, seed, dt, overrides, tuple(cuts), tuple(outages), L.lease_s)
     if transport is None:
         transport = InProcTransport(links)
     elif hasattr(transport, "attach_links"):

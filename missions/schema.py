@@ -254,6 +254,11 @@ class ActionSpec(_M):
         None, gt=0, le=1e6, description="beta factor inside the set"
     )
     deactivate: bool = Field(False, description="drop the vehicles (vehicle lost, §1.7)")
+    reactivate: bool = Field(
+        False,
+        description="take lost vehicles of the payload back into the team (vehicle back, §1.8): "
+        "their reference restarts from the state the decision carries",
+    )
 
 
 class TaskSpec(_M):
@@ -269,7 +274,7 @@ class RuleSpec(_M):
     task: int = Field(ge=1, le=255)
     at_s: float | None = Field(None, ge=0, le=MAX_DURATION_S, description="s")
     issuer: int | None = Field(None, ge=1, le=255)
-    on: Literal["target_detected", "target_reached", "vehicle_lost"] | None = None
+    on: Literal["target_detected", "target_reached", "vehicle_lost", "vehicle_back"] | None = None
     select: int = Field(
         0, ge=0, le=MAX_VEHICLES, description="send the N vehicles closest to the point"
     )
@@ -337,6 +342,16 @@ class PartitionSpec(_M):
     one_way: bool = False
 
 
+class OutageSpec(_M):
+    """From ``from_s`` to ``to_s`` vehicle ``vehicle`` has no link at all (radio or session
+    down): nothing it sends or is sent arrives, and its teammates see it lost once the outage
+    has lasted ``link.lease_s`` (unlike a partition), present again when it ends."""
+
+    vehicle: int = Field(ge=1, le=255)
+    from_s: float = Field(ge=0, le=MAX_DURATION_S, description="s")
+    to_s: float = Field(gt=0, le=MAX_DURATION_S, description="s")
+
+
 class LinkOverride(_M):
     from_: list[int] = Field(alias="from", max_length=MAX_VEHICLES)
     to: list[int] = Field(max_length=MAX_VEHICLES)
@@ -356,6 +371,14 @@ class LinkSpec(_M):
     max_retry_interval_s: float = Field(4.0, gt=0, le=MAX_DELAY_S, description="s")
     reack_s: float = Field(2.0, gt=0, le=MAX_DELAY_S, description="s")
     partitions: list[PartitionSpec] = Field(default_factory=list, max_length=100)
+    outages: list[OutageSpec] = Field(default_factory=list, max_length=100)
+    lease_s: float = Field(
+        2.0,
+        gt=0,
+        le=MAX_DURATION_S,
+        description="liveliness lease: a vehicle whose link is down (outages) this long is "
+        "seen lost by its teammates, s",
+    )
     copy_interval_s: float = Field(
         0.5,
         gt=0,

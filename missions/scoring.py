@@ -56,6 +56,7 @@ TRAFFIC_METRICS = ("comm_bytes", "comm_messages", "bandwidth_saving", *LINK_COUN
 #: Metrics computed from the vehicles' summaries: unknown (null) when one is missing.
 SUMMARY_METRICS = (
     "vehicles_lost",
+    "vehicles_back",
     "decisions",
     "decision_latency_max_s",
     "replica_divergence_max_m",
@@ -81,6 +82,7 @@ EXTRA_KEYS = (
     "decision_lead_max_s",
     "decisions_applied_on_time",
     "decisions_applied_by_replay",
+    "vehicles_back",
 )
 #: Unit and meaning of every metric a criterion may name (``refswarm schema`` lists them).
 METRIC_DOCS = {
@@ -124,6 +126,10 @@ METRIC_DOCS = {
     "decision_lead_max_s": ("s", "largest lead a decision was stamped ahead by (lead_s)"),
     "decisions_applied_on_time": ("count", "(decision, vehicle) pairs applied at the stamp"),
     "decisions_applied_by_replay": ("count", "(decision, vehicle) pairs applied by rewinding"),
+    "vehicles_back": (
+        "count",
+        "returns into the team: vehicles declared lost, heard again and declared back",
+    ),
 }
 CRITERION_SYNTAX = (
     "'>= X', '<= X', '== X', '> X', '< X' (X a finite number, true or false) or 'A..B' "
@@ -380,6 +386,7 @@ def compute_metrics(result: RunResult) -> tuple[dict, dict]:
         "decision_lead_max_s": lead_max,
         "decisions_applied_on_time": on_time_total,
         "decisions_applied_by_replay": replayed_total,
+        "vehicles_back": len(canon.rejoins),
     }
     return {k: _num(v) for k, v in metrics.items()}, {"decisions": apply_log}
 

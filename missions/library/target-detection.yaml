@@ -40,10 +40,15 @@ tasks:
     name: lost
     actions:
       - {vehicles: payload, deactivate: true}
+  - number: 5
+    name: back
+    actions:
+      - {vehicles: payload, reactivate: true, trajectory: "task:1", blend_s: 10}
 rules:
   - {on: target_detected, task: 2, select: 2, lead_s: auto}
   - {on: target_reached, task: 3, lead_s: auto}
   - {on: vehicle_lost, task: 4}
+  - {on: vehicle_back, task: 5, lead_s: auto}
 link:
   delay_s: 0.5
   retry_s: 2.0
