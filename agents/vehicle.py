@@ -210,7 +210,7 @@ class Vehicle:
                 for dec in rep.log:  # catch-up: my decision log, to the vehicle that asked
                     self.channel.send_copy(dec, k, {msg.issuer})
             elif isinstance(msg, Report) and msg.event == EVENT_VEHICLE_BACK:
-                self._heard_back(msg)
+                self._heard_back(msg, k)
             elif isinstance(msg, Report):
                 self.decider.post(LocalEvent(msg.event, msg.ref, msg.tick, msg.issuer, msg.point))
             elif isinstance(msg, Checksum):
@@ -223,8 +223,10 @@ class Vehicle:
             self._receive_decision(dec, k)
             self.channel.send(dec, k, due=dec.tick)
             if dec.task == back_task and dec.point is not None:
-                for old in rep.log:  # what the returner missed (catch-up, its replay)
-                    if old.key != dec.key:
+                # what the returner missed from issuers not present to repair it themselves
+                # (each present one resumes repair of its own decisions, comms/reliable.py)
+                for old in rep.log:
+                    if old.issuer not in self.alive_peers | {self.id}:
                         self.channel.send_copy(old, k, {dec.ref})
         for msg in msgs:  # a decision that acts on a report acknowledges it (it is repaired)
             if isinstance(msg, Report) and msg.event != EVENT_LOG_REQUEST and self._answered(msg):
@@ -297,11 +299,11 @@ class Vehicle:
         self.reports_sent.append(rep)
         self.channel.send(rep, k)
 
-    def _heard_back(self, msg: Report) -> None:
+    def _heard_back(self, msg: Report, k: int) -> None:
         """A teammate's back report: it is present again; the authority decides."""
         v = msg.issuer
         self.alive_peers.add(v)
-        self.channel.rejoin(v)
+        self.channel.rejoin(v, k)
         ev = LocalEvent(EVENT_VEHICLE_BACK, v, msg.tick, v, msg.point)
         if self.decider.addressee(ev, None, self.alive_peers) == self.id:
             self.decider.post(ev)

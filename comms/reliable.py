@@ -14,6 +14,9 @@ acknowledged it yet, so the others neither act on it nor answer it
   ``first_retry``.  At the history horizon it raises a divergence flag (``give_ups``) but
   keeps repairing at the longest interval until the addressee acknowledges or is lost: a
   vehicle cut off for longer than the history gets it late and rebuilds (catch-up).
+* a decision a lost teammate has not acknowledged (or that was sent while it was lost) is
+  *parked* for it; when it is present again (:meth:`ReliableChannel.rejoin`) repair to it
+  resumes with those decisions.
 
 A receiver acknowledges every new message it received in a tick with ONE
 :class:`refswarm.comms.messages.AckSet` (aggregated), stamped with its tick; the entry of a
@@ -165,6 +168,7 @@ class ReliableChannel:
         self.me = endpoint.vehicle_id
         self.members = set(members) - {self.me}
         self.team = frozenset(self.members)
+        self._parked: dict[int, list[Decision]] = {}  # lost vehicle -> my decisions it lacks
         self.dt = dt
         self._first = max(1, math.ceil(first_retry_s / dt))
         self._max = max(1, math.ceil(max_interval_s / dt))
@@ -181,10 +185,29 @@ class ReliableChannel:
         self.counters = ChannelCounters()
         self.seq = 0
 
-    def rejoin(self, vid: int) -> None:
-        """``vid`` is heard again (present after an outage): repair goes to it again."""
-        if vid != self.me and vid in self.team:
-            self.members.add(vid)
+    def rejoin(self, vid: int, tick: int) -> None:
+        """``vid`` is heard again (present after an outage): repair goes to it again, first of
+        my decisions it missed while it was away (parked), from this tick on."""
+        if vid == self.me or vid not in self.team or vid in self.members:
+            return
+        self.members.add(vid)
+        for msg in self._parked.pop(vid, []):
+            key = (KIND_DECISION, msg.issuer, msg.seq)
+            p = self._pending.get(key)
+            if p is not None:
+                p.waiting.add(vid)
+                p.next_tick = min(p.next_tick, tick)
+                continue
+            rto = self._rto()
+            self._pending[key] = _Pending(
+                msg, KIND_DECISION, {vid}, [], tick, rto, tick + self._give_up, []
+            )
+
+    def _park(self, vid: int, msg: Decision) -> None:
+        """A decision ``vid`` has not acknowledged while it is not a member (lost)."""
+        parked = self._parked.setdefault(vid, [])
+        if msg not in parked:
+            parked.append(msg)
 
     def next_seq(self) -> int:
         self.seq = (self.seq + 1) & 0xFFFF
@@ -209,6 +232,9 @@ class ReliableChannel:
         data = self.codec.encode(msg)
         kind = KIND_DECISION if isinstance(msg, Decision) else KIND_REPORT
         waiting = (set(to) if to is not None else set(self.members)) & self.members
+        if kind == KIND_DECISION and to is None:
+            for vid in sorted(self.team - self.members):
+                self._park(vid, msg)
         self.ep.publish(data, tick)
         if waiting:
             early = self._early_schedule(tick, due)
@@ -302,10 +328,13 @@ class ReliableChannel:
             if ev.vehicle == self.me:
                 continue  # my own link (an outage): local knowledge, no membership change
             if not ev.alive and ev.vehicle in self.members:
+                for p in self._pending.values():
+                    if ev.vehicle in p.waiting and p.kind == KIND_DECISION:
+                        self._park(ev.vehicle, p.msg)
                 self.members.discard(ev.vehicle)
                 self.counters.lost_peers.append(ev.vehicle)
             elif ev.alive:
-                self.rejoin(ev.vehicle)
+                self.rejoin(ev.vehicle, tick)
         out = []
         for _src, data in self.ep.receive(tick):
             try:

@@ -3,7 +3,9 @@
 # the Master (centralized, 0.5 s link delay), which sends the two vehicles whose canonical
 # references are closest; they blend to the target (8 s), with beta/8 inside the pair so both
 # fit within 0.5 m (spec §3.3), report when they are within 0.5 m, and the Master orders them
-# back to the team trajectory (10 s blend).
+# back to the team trajectory (10 s blend). A vehicle lost and heard again (an outage, see
+# docs/reliable-delivery.md) is declared back one link delay ahead: it rejoins the survey
+# (10 s blend), without its investigator role (docs/ch10-cooperative.md §1.8).
 name: target-detection
 description: detect a target at 20 m, send the two closest, regroup (Sec. 10.3.3)
 duration_s: 45
@@ -48,7 +50,7 @@ rules:
   - {on: target_detected, task: 2, select: 2, lead_s: auto}
   - {on: target_reached, task: 3, lead_s: auto}
   - {on: vehicle_lost, task: 4}
-  - {on: vehicle_back, task: 5, lead_s: auto}
+  - {on: vehicle_back, task: 5, lead_s: 0.5}
 link:
   delay_s: 0.5
   retry_s: 2.0

@@ -181,3 +181,25 @@ def test_malformed_route_decisions_are_dropped_and_counted():
     assert [m for m in msgs if isinstance(m, Decision)] == [genuine]
     assert rx.counters.rejected_malformed == len(bad)
     assert rx.counters.rejected_forged == 0
+
+
+def test_a_state_payload_position_and_velocity_round_trips_and_bad_ones_are_dropped():
+    """A ``vehicle_back`` report and decision carry a state (position, velocity): flag bit 6,
+    2 dim float32 (16 bytes in 2-D, 24 in 3-D); a state flag without a dimension, or a
+    truncated state, is malformed (authentic, not forged)."""
+    two = Decision(1, 4, 9, 3150, ref=3, point=(32.5, 0.95, 1.0, 0.0), vehicles=(3,))
+    three = Report(3, 2, 5, 3000, ref=3, point=(1.0, 2.0, 3.0, 0.1, 0.2, 0.3))
+    for msg in (two, three):
+        assert CODEC.decode(CODEC.encode(msg)) == msg
+    assert len(CODEC.encode(two)) == len(CODEC.encode(Decision(1, 4, 9, 3150, 3, (1, 2), (3,)))) + 8
+    with pytest.raises(MessageError):
+        CODEC.encode(Decision(1, 1, 9, 1, point=(1.0, 2.0, 3.0, 4.0, 5.0)))
+    body = CODEC.encode(two)[:-TAG_BYTES]
+    head = 14  # message header; then the flags byte
+    for bad in (
+        body[:head] + bytes([0x40]) + body[head + 1 :],  # a state of dimension 0
+        body[:head] + body[head : head + 1 + 12] + body[head + 17 :],  # a truncated state
+    ):
+        with pytest.raises(MessageError) as err:
+            CODEC.decode(_signed(bad))
+        assert not isinstance(err.value, AuthenticationError)

@@ -132,3 +132,25 @@ def test_target_detection_an_investigator_back_has_no_role_and_the_mission_goes_
     assert (3, [3, 2]) in tasks  # the regroup came without the returner's report
     assert m["vehicles_back"] == 1 and m["replicas_bit_identical"]
     assert m["decisions_undelivered"] == 0
+
+
+def test_the_return_over_zenoh_ends_as_in_process(tmp_path):
+    """The same outage, each vehicle its own process over Zenoh: presence lapses and comes
+    back from the same schedule, vehicle 3 reports, is declared back and gets the log over
+    the team channel; the run ends with the in-process run's results, bit for bit (the
+    wall-clock metrics aside)."""
+    from refswarm.missions.launcher import LaunchOptions, run_processes
+    from refswarm.missions.loader import dump_yaml
+    from tests.missions.zenoh_helpers import strip, vehicle_processes
+
+    mission, lines, source = _mission(3, "centralized")
+    path = tmp_path / "back.yaml"
+    path.write_text(dump_yaml(mission.model_dump(mode="json", by_alias=True, exclude_none=True)))
+    res, fig = run_processes(path, None, LaunchOptions(log_dir=tmp_path / "logs"))
+    assert vehicle_processes(fig["run_id"]) == []
+    sc, log = score(res)
+    m, ref = sc["metrics"], score(run(build(*load(path))))[0]["metrics"]
+    assert m["vehicles_back"] == 1 and m["replicas_bit_identical"] and m["collisions"] == 0
+    back = [e for e in log["decisions"] if e["task"] == BACK]
+    assert len(back) == 1 and sorted(back[0]["applied"]) == ["1", "2", "3", "4"]
+    assert strip(sc) == strip({"metrics": ref})
