@@ -23,7 +23,7 @@ LOST, BACK = 8, 9
 DURATION = 40.0
 
 
-def _mission(vehicle: int, mode: str, history_s: float = 30.0, outage=(20.0, 30.0)):
+def _mission(vehicle: int, mode: str, history_s: float = 30.0, outage=(20.0, 30.0), *more):
     mission, lines, source = load(LIB / "formation-delay.yaml")
     tasks = [
         *mission.tasks,
@@ -39,8 +39,8 @@ def _mission(vehicle: int, mode: str, history_s: float = 30.0, outage=(20.0, 30.
         RuleSpec(on="vehicle_lost", task=LOST),
         RuleSpec(on="vehicle_back", task=BACK, lead_s=0.5),
     ]
-    cut = OutageSpec(vehicle=vehicle, from_s=outage[0], to_s=outage[1])
-    link = mission.link.model_copy(update={"delay_s": 0.5, "outages": [cut], "lease_s": 2.0})
+    cuts = [OutageSpec(vehicle=vehicle, from_s=a, to_s=b) for a, b in (outage, *more)]
+    link = mission.link.model_copy(update={"delay_s": 0.5, "outages": cuts, "lease_s": 2.0})
     dm = mission.decision_making.model_copy(update={"mode": mode})
     update = {"duration_s": DURATION, "history_s": history_s, "tasks": tasks, "rules": rules}
     update |= {"link": link, "decision_making": dm}
@@ -93,6 +93,15 @@ def test_the_master_cut_off_is_declared_lost_and_back_and_gets_its_authority_bac
     assert by_task[BACK]["vehicles"] == [1]
     assert all(v.decider.master == 1 for v in result.scenario.vehicles)
     assert m["vehicles_back"] == 1 and m["replicas_bit_identical"] and m["collisions"] == 0
+
+
+def test_a_vehicle_lost_and_back_twice():
+    # out 10-16 s and 24-30 s: each loss lifts the return's guard and each return the loss's
+    result, m, decisions = _run(3, "decentralized", 30.0, (10.0, 16.0), (24.0, 30.0))
+    seq = [(e["task"], round(e["stamp_s"], 1)) for e in decisions if e["task"] != 2]
+    assert seq == [(LOST, 12.0), (BACK, 17.0), (LOST, 26.0), (BACK, 31.0)]
+    assert m["vehicles_back"] == 2 and m["replicas_bit_identical"] and m["collisions"] == 0
+    assert all(v.replica.state.active.all() for v in result.scenario.vehicles)
 
 
 def test_an_outage_shorter_than_the_lease_declares_nobody_lost():
