@@ -205,19 +205,16 @@ class DecisionMaker:
                     continue  # never declared lost (an outage shorter than the lease), or back
                 changed.add(ev.ref)
                 # after the loss in the total order, even if the loss is stamped ahead
-                stamp = max(
-                    stamp,
-                    1
-                    + max(
-                        dd.tick
-                        for dd in replica.log
-                        if dd.ref == ev.ref and dd.task == lost_rule.task
-                    ),
-                )
+                losses = [
+                    dd.tick for dd in replica.log if dd.ref == ev.ref and dd.task == lost_rule.task
+                ]
+                stamp = max(stamp, max(losses) + 1)
                 x = np.asarray(ev.point, dtype=float)
                 # its reported state, carried straight on to the stamp (§1.8)
                 ahead = (stamp - ev.tick) * replica.plan.dt
                 state = np.concatenate([x[:d] + ahead * x[d:], x[d:]])
+                if not np.all(np.abs(state) < 3.0e38):  # also NaN: float32 must carry it
+                    continue  # a state no reference can restart from
                 out.append(Decision(self.me, seq(), rule.task, stamp, ev.ref, state, (ev.ref,)))
         out += self._reevaluate(k, replica, seq, measured)
         return out

@@ -30,7 +30,7 @@ from refswarm.agents.decisions import (
     investigation_issuer,
     investigators,
 )
-from refswarm.agents.replica import REPLAYED, STALE, Replica
+from refswarm.agents.replica import DUPLICATE, REPLAYED, STALE, Replica
 from refswarm.agents.vehicle_kinds import Mover, Setpoint
 from refswarm.comms.messages import (
     EVENT_LOG_REQUEST,
@@ -263,7 +263,7 @@ class Vehicle:
             dec = replace(dec, tick=k)
         before = self.replica.X[self.i].copy()
         status = self.replica.insert(dec)
-        if status != "duplicate" and dec.task == self.decider.back_task:
+        if status != DUPLICATE and dec.task == self.decider.back_task:
             old_master = self.decider.master
             if self.decider.restore(dec.ref, self.replica.plan.ids):
                 self._hand_over(old_master, k)

@@ -163,3 +163,30 @@ def test_the_return_over_zenoh_ends_as_in_process(tmp_path):
     back = [e for e in log["decisions"] if e["task"] == BACK]
     assert len(back) == 1 and sorted(back[0]["applied"]) == ["1", "2", "3", "4"]
     assert strip(sc) == strip({"metrics": ref})
+
+
+def test_the_authority_declares_back_only_a_lost_vehicle_with_a_usable_state():
+    """The decision rule itself, on vehicle 1's replica: no return for a vehicle not lost, nor
+    for a state that is not finite; a return is stamped after the loss (even a loss stamped
+    ahead) and carries the reported state moved on at its velocity to the stamp."""
+    from refswarm.agents.decisions import LocalEvent
+    from refswarm.comms.messages import EVENT_VEHICLE_BACK, Decision
+
+    scn = build(*_mission(3, "centralized"))
+    v1 = scn.vehicles[0]
+    dm, rep = v1.decider, v1.replica
+    seq = iter(range(1, 100)).__next__
+
+    def back(point, k=100):
+        dm.post(LocalEvent(EVENT_VEHICLE_BACK, 3, k - 10, 3, point))
+        return [d for d in dm.decide(k, rep, seq) if d.task == BACK]
+
+    good = (1.0, 2.0, 0.5, -1.0)
+    assert back(good) == []  # 3 was never declared lost
+    rep.insert(Decision(1, 50, LOST, 200, 3, None, (3,)))  # lost, stamped ahead at 2 s
+    assert back((float("nan"), 2.0, 0.5, -1.0)) == []
+    assert back((1.0, 2.0, 0.5, 1e39)) == []
+    (d,) = back(good)
+    # not at 100 + the 0.5 s lead (150), but after the loss; reported at tick 90: 1.11 s on
+    assert d.tick == 201 and d.vehicles == (3,)
+    assert np.allclose(d.point, (1.0 + 0.5 * 1.11, 2.0 - 1.11, 0.5, -1.0), atol=1e-6)
