@@ -621,3 +621,22 @@ def test_a_diverging_state_stops_the_run_with_the_vehicle_named(monkeypatch):
         run(scn)
     assert info.value.vehicle == 3 and info.value.reason.startswith("its state diverged")
     assert 0 < info.value.t_s < 0.2
+
+
+@pytest.mark.parametrize(
+    ("new", "expect"),
+    [
+        (
+            "link: {delay_s: 0.5, outages: [{vehicle: 9, from_s: 1, to_s: 2}]}",
+            "m.yaml:13: field link.outages[0].vehicle: no vehicle with id 9",
+        ),
+        (
+            "link: {delay_s: 0.5, outages: [{vehicle: 2, from_s: 1, to_s: 1}]}",
+            "m.yaml:13: field link.outages[0].to_s: to_s must be after from_s",
+        ),
+    ],
+    ids=["outage-vehicle", "outage-window"],
+)
+def test_an_outage_of_no_vehicle_or_no_time_is_refused(capsys, tmp_path, new, expect):
+    check, run = _both(capsys, tmp_path, _mutate("link: {delay_s: 0.5}", new))
+    assert expect in check and run == check
