@@ -23,7 +23,9 @@ LOST, BACK = 8, 9
 DURATION = 40.0
 
 
-def _mission(vehicle: int, mode: str, history_s: float = 30.0, outage=(20.0, 30.0), *more):
+def _mission(
+    vehicle: int, mode: str, history_s: float = 30.0, outage=(20.0, 30.0), *more, lead_s=0.5
+):
     mission, lines, source = load(LIB / "formation-delay.yaml")
     tasks = [
         *mission.tasks,
@@ -37,7 +39,7 @@ def _mission(vehicle: int, mode: str, history_s: float = 30.0, outage=(20.0, 30.
     rules = [
         *mission.rules,
         RuleSpec(on="vehicle_lost", task=LOST),
-        RuleSpec(on="vehicle_back", task=BACK, lead_s=0.5),
+        RuleSpec(on="vehicle_back", task=BACK, lead_s=lead_s),
     ]
     cuts = [OutageSpec(vehicle=vehicle, from_s=a, to_s=b) for a, b in (outage, *more)]
     link = mission.link.model_copy(update={"delay_s": 0.5, "outages": cuts, "lease_s": 2.0})
@@ -93,6 +95,21 @@ def test_the_master_cut_off_is_declared_lost_and_back_and_gets_its_authority_bac
     assert by_task[BACK]["vehicles"] == [1]
     assert all(v.decider.master == 1 for v in result.scenario.vehicles)
     assert m["vehicles_back"] == 1 and m["replicas_bit_identical"] and m["collisions"] == 0
+
+
+def test_between_learning_of_its_loss_and_its_return_the_returner_holds_its_offset():
+    """Declared back 3 s ahead: from 31.0 s (the loss reaches it) to 33.5 s its own reference
+    is inactive, on the cloud's centre; its setpoint keeps its offset instead of decaying
+    onto it (without the hold: 1.03 m from a teammate and 2.4 m/s; with it 1.27 m, 1.54 m/s)."""
+    result, m, decisions = _run(3, "centralized", lead_s=3.0)
+    assert m["vehicles_back"] == 1 and m["replicas_bit_identical"] and m["collisions"] == 0
+    T = np.array(result.recorder.ticks) * 0.01
+    A = np.array(result.recorder.actual)[:, :, :2]
+    sp = np.array(result.recorder.setpoint)[:, 2]
+    w = (T >= 30.5) & (T <= 36.0)
+    gap = np.linalg.norm(A[:, [2]] - np.delete(A, 2, axis=1), axis=-1).min(axis=1)
+    assert gap[w].min() > 1.2
+    assert np.linalg.norm(np.diff(sp, axis=0), axis=-1)[w[1:]].max() < 0.17
 
 
 def test_a_vehicle_lost_and_back_twice():
