@@ -87,8 +87,9 @@ def test_a_vehicle_cut_off_past_the_lease_is_declared_back_and_rejoins(mode, his
     assert np.linalg.norm(np.diff(sp[:, 2], axis=0), axis=-1).max() < 0.17
 
 
-def test_the_master_cut_off_is_declared_lost_and_back_and_gets_its_authority_back():
-    result, m, decisions = _run(1, "centralized")
+@pytest.mark.parametrize("mode", ["centralized", "decentralized"])
+def test_the_master_cut_off_is_declared_lost_and_back_and_gets_its_authority_back(mode):
+    result, m, decisions = _run(1, mode)
     by_task = {e["task"]: e for e in decisions}
     # vehicle 2 held the authority while the Master was lost, and declared it back
     assert by_task[LOST]["issuer"] == 2 and by_task[BACK]["issuer"] == 2
