@@ -173,7 +173,9 @@ class MissionState:
         return np.exp(np.log(S0) + (np.log(S1) - np.log(S0)) * u)
 
 
-def _select(spec, dec: Decision, plan: TeamPlan, state: MissionState, back=False) -> list[int]:
+def _select(
+    spec, dec: Decision, plan: TeamPlan, state: MissionState, back: bool = False
+) -> list[int]:
     payload = [plan.index[v] for v in dec.vehicles if v in plan.index]
     if back:  # a reactivation acts on the payload's vehicles that are lost, and only on them
         return [i for i in payload if not state.active[i]]

@@ -55,7 +55,7 @@ class Replica:
         # rows a "back" decision reset at its stamp: index -> accumulated jump (read and
         # cleared by the vehicle that owns the row, to keep its setpoint continuous)
         self.jumps: dict[int, np.ndarray] = {}
-        self.rejoins: dict[tuple[int, int], int] = {}  # (stamp, vehicle index) -> 1
+        self.rejoins: set[tuple[int, int]] = set()  # (stamp, vehicle index) of each return
         d = plan.dim
         self._obst = np.ascontiguousarray(plan.obstacles, dtype=float).reshape(-1, d)
         self._gains = plan.params.gains
@@ -97,7 +97,7 @@ class Replica:
                 # decision carries (docs/ch10-cooperative.md §1.8), X[k] is overwritten
                 self.jumps[row] = self.jumps.get(row, 0.0) + (x - self.X[row])
                 self.X[row] = x
-                self.rejoins[(self.k, row)] = 1
+                self.rejoins.add((self.k, row))
             i += 1
 
     def _run(self, nsteps: int) -> None:
@@ -207,7 +207,7 @@ class Replica:
         ahead._hist[self.k % 2] = self.X
         ahead.acc = self.acc.copy()
         ahead.jumps = {}
-        ahead.rejoins = {}
+        ahead.rejoins = set()
         ahead._prog_M = None
         ahead.advance_to(k)
         return ahead.positions().copy()
