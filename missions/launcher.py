@@ -79,6 +79,7 @@ from refswarm.missions.records import VehicleRecord
 from refswarm.missions.runner import Monitor, Recorder, RunResult, observe, record, tail_start
 from refswarm.missions.scoring import SUMMARY_METRICS, TRAFFIC_METRICS
 from refswarm.missions.vehicle_process import KEY_ENV, team_key
+from refswarm.missions.vehicle_server import ForkedVehicle, VehicleServer, spawn_mode
 from refswarm.missions.wire import ControlReceiver, ControlSender, Rejections, wire_key
 
 MAX_BATCH_S = 0.5
@@ -214,11 +215,26 @@ def vehicle_command(
     return cmd
 
 
+def _fork_server(python: str, env: dict, run_id: str, log_dir: Path | None):
+    """The vehicle fork server (:mod:`refswarm.missions.vehicle_server`) when the spawn mode
+    is ``fork``; None (every vehicle its own interpreter) for ``exec`` or when the server
+    does not start (said on stderr)."""
+    if spawn_mode() != "fork":
+        return None
+    log = log_dir / "fork-server.log" if log_dir is not None else None
+    try:
+        return VehicleServer(python, env, run_id, log)
+    except (RuntimeError, OSError) as exc:
+        print(f"refswarm: {exc}; starting each vehicle as its own process", file=sys.stderr)
+        return None
+
+
 class _Team:
     """The launcher's side of the run: processes, inboxes, liveliness."""
 
     def __init__(self) -> None:
-        self.procs: dict[int, subprocess.Popen] = {}
+        self.procs: dict[int, subprocess.Popen | ForkedVehicle] = {}
+        self.server: VehicleServer | None = None
         self.logs: dict[int, Path] = {}
         self.alive_events: list[tuple[str, bool]] = []
         self.lock = threading.Lock()
@@ -240,6 +256,13 @@ class _Team:
         return lines[-1] if lines else ""
 
     def stop_all(self, grace_s: float = 1.0) -> None:
+        try:
+            self._stop_vehicles(grace_s)
+        finally:
+            if self.server is not None:
+                self.server.close()
+
+    def _stop_vehicles(self, grace_s: float) -> None:
         for proc in self.procs.values():
             if proc.poll() is None:
                 try:
@@ -513,15 +536,25 @@ def run_processes(
         log_dir = opts.log_dir
         if log_dir is not None:
             log_dir.mkdir(parents=True, exist_ok=True)
-        for vid in ids:
-            if vid in opts.external:
-                continue
+        local = [vid for vid in ids if vid not in opts.external]
+        team.server = _fork_server(opts.python, env, run_id, log_dir) if local else None
+        figures["spawn"] = "fork" if team.server is not None else "exec"
+        for vid in local:
             cmd = vehicle_command(
                 opts.python, str(mission_path), vid, endpoint, run_id, ov, opts.realtime
             )
             cmd += opts.extra_args.get(vid, [])
             if log_dir is not None:
                 team.logs[vid] = log_dir / f"vehicle-{vid}.log"
+            if team.server is not None:
+                try:
+                    team.procs[vid] = team.server.spawn(
+                        cmd[cmd.index("vehicle") :], team.logs.get(vid)
+                    )
+                except RuntimeError as exc:
+                    raise LaunchError(f"vehicle {vid}: {exc}") from None
+                continue
+            if log_dir is not None:
                 out = open(team.logs[vid], "w")  # noqa: SIM115 - closed with the process
             else:
                 out = subprocess.DEVNULL
@@ -610,6 +643,7 @@ def run_processes(
                         "run_id": run_id,
                         "router": endpoint,
                         "pids": {str(v): p.pid for v, p in team.procs.items()},
+                        "fork_server": team.server.proc.pid if team.server else None,
                         "batch_ticks": L,
                         "zenoh_auth": bool(auth),
                     },

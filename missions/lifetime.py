@@ -28,8 +28,8 @@ def start_timeout(n_vehicles: int, given: float | None = None) -> float:
     return float(given) if given is not None else 30.0 + 3.0 * n_vehicles
 
 
-def _arm_death_signal():
-    """A function that asks the kernel for SIGTERM at the parent's death (Linux ``prctl``)
+def _arm_death_signal(sig: int = signal.SIGTERM):
+    """A function that asks the kernel for ``sig`` at the parent's death (Linux ``prctl``)
     and returns True if it took; None where there is no such call.  The libc handle is
     opened here, so the function itself only calls ``prctl`` (safe between fork and exec)."""
     if not sys.platform.startswith("linux"):
@@ -40,7 +40,7 @@ def _arm_death_signal():
         prctl = ctypes.CDLL(None, use_errno=True).prctl
     except (OSError, AttributeError):
         return None
-    sig = int(signal.SIGTERM)
+    sig = int(sig)
 
     def arm() -> bool:
         return prctl(_PR_SET_PDEATHSIG, sig, 0, 0, 0) == 0
@@ -48,25 +48,25 @@ def _arm_death_signal():
     return arm
 
 
-def die_with_parent() -> bool:
-    """SIGTERM this process when the launcher that started it dies (Linux ``prctl``).
+def die_with_parent(sig: int = signal.SIGTERM) -> bool:
+    """``sig`` to this process when the launcher that started it dies (Linux ``prctl``).
 
     True if armed.  Closes the race with a parent that died before the call by comparing
     ``getppid()`` with :data:`PARENT_ENV`.  Called first thing, while SIGTERM still has its
     default action, a launcher's death ends a starting vehicle at once."""
-    arm = _arm_death_signal() if os.environ.get(PARENT_ENV) else None
+    arm = _arm_death_signal(sig) if os.environ.get(PARENT_ENV) else None
     if arm is None or not arm():
         return False
     if parent_gone():
-        os.kill(os.getpid(), signal.SIGTERM)  # orphaned already
+        os.kill(os.getpid(), sig)  # orphaned already
     return True
 
 
-def death_signal_preexec():
+def death_signal_preexec(sig: int = signal.SIGTERM):
     """For ``subprocess.Popen(preexec_fn=...)`` on Linux: a function that arms the
-    parent-death signal in the child between fork and exec (it survives exec), so a vehicle
+    parent-death signal (``sig``) in the child between fork and exec (it survives exec), so a vehicle
     dies with its launcher even before its interpreter has started; None elsewhere."""
-    return _arm_death_signal()
+    return _arm_death_signal(sig)
 
 
 def watches_its_launcher() -> bool:

@@ -18,7 +18,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 import zenoh  # noqa: E402,F401  (a hard dependency: a broken install fails, never skips)
@@ -37,6 +36,7 @@ from tests.missions.zenoh_helpers import (  # noqa: E402
     alive,
     cpu_hog,
     inproc,
+    launched_vehicles,
     run_zenoh,
     strip,
     unique_run_id,
@@ -214,23 +214,6 @@ def _launch_orphan_test(tmp_path, run_id, endpoint, env, by_hand, mission=None):
     return launcher, hand, out / "logs" / "team.json"
 
 
-def _vehicle_children(pid: int) -> list[int]:
-    """The launcher's children that already run ``refswarm vehicle`` (a cheap look-up:
-    this test must see them while they are still starting)."""
-    try:
-        kids = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
-    except OSError:
-        return []
-    out = []
-    for kid in kids:
-        try:
-            if b"vehicle" in Path(f"/proc/{kid}/cmdline").read_bytes().split(b"\0"):
-                out.append(int(kid))
-        except OSError:
-            pass
-    return out
-
-
 def _gone_after_kill(launcher, pids: list[int]) -> tuple[float, list[int]]:
     """SIGKILL the launcher; seconds until none of ``pids`` is alive, and who was left."""
     os.kill(launcher.pid, signal.SIGKILL)
@@ -309,9 +292,9 @@ def test_a_launcher_killed_while_its_vehicles_start_takes_them_at_once(tmp_path)
             tmp_path, run_id, router.endpoint, env, by_hand=False, mission=mission
         )
         try:
-            started = wait_until(lambda: len(_vehicle_children(launcher.pid)) >= 3, 180, 0.002)
+            started = wait_until(lambda: len(launched_vehicles(launcher.pid)) >= 3, 180, 0.002)
             assert started, (tmp_path / "launcher.log").read_text()[-2000:]
-            pids = _vehicle_children(launcher.pid)
+            pids = launched_vehicles(launcher.pid)
             took, left = _gone_after_kill(launcher, pids)
             print(f"{len(pids)} vehicles still starting were gone {took:.2f} s after the SIGKILL")
             assert not left and took < 3.0, (took, left)

@@ -30,6 +30,7 @@ from tests.missions.zenoh_helpers import (
     alive,
     cpu_hog,
     inproc,
+    launched_vehicles,
     run_zenoh,
     strip,
     unique_run_id,
@@ -296,7 +297,7 @@ def test_sigint_of_refswarm_run_stops_every_process_within_2_s(tmp_path):
             time.sleep(0.05)
         time.sleep(0.2)
         pids = list(json.loads(team.read_text())["pids"].values())
-        assert sorted(pids) == sorted(_children(proc.pid))
+        assert sorted(pids) == sorted(launched_vehicles(proc.pid))
         time.sleep(1.5)
         t = time.monotonic()
         proc.send_signal(signal.SIGINT)
@@ -315,19 +316,6 @@ def test_sigint_of_refswarm_run_stops_every_process_within_2_s(tmp_path):
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait(5)
-
-
-def _children(pid: int) -> list[int]:
-    out = []
-    for d in os.listdir("/proc"):
-        if d.isdigit():
-            try:
-                stat = Path(f"/proc/{d}/stat").read_text().split()
-            except OSError:
-                continue
-            if int(stat[3]) == pid and stat[2] != "Z":
-                out.append(int(d))
-    return out
 
 
 def _zombie(pid: int) -> bool:

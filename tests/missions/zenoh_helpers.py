@@ -31,8 +31,44 @@ def vehicle_processes(run_id: str) -> list[int]:
             state = Path(f"/proc/{d}/stat").read_text().split()[2]
         except OSError:
             continue
-        if b"vehicle" in cmd and run_id.encode() in cmd and state != "Z":
+        if is_vehicle_cmd(cmd) and run_id.encode() in cmd and state != "Z":
             out.append(int(d))
+    return out
+
+
+SERVER_MODULE = b"refswarm.missions.vehicle_server"
+
+
+def is_vehicle_cmd(cmd: list[bytes]) -> bool:
+    """A ``refswarm vehicle`` command line, or the vehicle fork server's (which its forked
+    vehicles share)."""
+    return b"vehicle" in cmd or SERVER_MODULE in cmd
+
+
+def _kids(pid: int) -> list[int]:
+    try:
+        return [int(k) for k in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    except OSError:
+        return []
+
+
+def _cmd(pid: int) -> list[bytes]:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+    except OSError:
+        return []
+
+
+def launched_vehicles(launcher: int) -> list[int]:
+    """Pids of the vehicle processes a launcher started, as executed (its children running
+    ``refswarm vehicle``) or forked (the children of its fork server), zombies left out."""
+    out = []
+    for kid in _kids(launcher):
+        cmd = _cmd(kid)
+        if SERVER_MODULE in cmd:
+            out += [v for v in _kids(kid) if alive(v)]
+        elif b"vehicle" in cmd and alive(kid):
+            out.append(kid)
     return out
 
 
