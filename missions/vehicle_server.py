@@ -212,6 +212,10 @@ class ForkedVehicle:
         self.args = args
         self.returncode: int | None = None
         self._done = threading.Event()
+        try:  # a handle on this very process (a pid could be reused once it is reaped)
+            self.pidfd: int | None = os.pidfd_open(pid)
+        except OSError:
+            self.pidfd = None  # gone already: the server reports its exit
 
     def _exited(self, code: int) -> None:
         if self.returncode is None:
@@ -227,11 +231,16 @@ class ForkedVehicle:
         return self.returncode
 
     def send_signal(self, sig: int) -> None:
-        if self.returncode is None:  # not reaped yet, so the pid is still this process
+        if self.returncode is None and self.pidfd is not None:
             try:
-                os.kill(self.pid, sig)
-            except ProcessLookupError:
+                signal.pidfd_send_signal(self.pidfd, sig)
+            except (ProcessLookupError, OSError):
                 pass
+
+    def close(self) -> None:
+        if self.pidfd is not None and self._done.is_set():
+            os.close(self.pidfd)
+            self.pidfd = None
 
     def terminate(self) -> None:
         self.send_signal(signal.SIGTERM)
@@ -289,13 +298,18 @@ class VehicleServer:
             with self._answered:
                 self._answers.append(msg)
                 self._answered.notify_all()
-        # the server is gone (its vehicles died with it): every vehicle not reported exited
+        # The server is gone: its vehicles die with it (SIGTERM), but their exit status goes
+        # to whoever adopts them.  Each counts as exited once its process is really gone.
         with self._answered:
             self._gone = True
             self._answered.notify_all()
-            pending = [v for v in self.vehicles.values() if v.returncode is None]
-        for v in pending:
-            v._exited(-signal.SIGTERM)
+            pending = {v.pidfd: v for v in self.vehicles.values() if v.returncode is None}
+        for fd in [fd for fd in pending if fd is None]:
+            pending.pop(fd)._exited(-signal.SIGTERM)
+        while pending:
+            done, _, _ = select.select(list(pending), [], [])
+            for fd in done:
+                pending.pop(fd)._exited(-signal.SIGTERM)
 
     def _answer(self, timeout: float) -> dict | None:
         end = time.monotonic() + timeout
@@ -338,7 +352,9 @@ class VehicleServer:
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait(5)
-        self._reader.join(1.0)
+        self._reader.join(5.0)
+        for v in self.vehicles.values():
+            v.close()
 
 
 if __name__ == "__main__":
