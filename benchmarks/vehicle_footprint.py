@@ -7,8 +7,8 @@ Run from the repository root::
 
 For each spawn mode (``REFSWARM_SPAWN``) it runs ``n`` ``ideal`` vehicles for a short mission
 and prints: ``join`` (launcher: first vehicle started to every vehicle ready), each vehicle's
-``ready_s`` (its own process creation to ``ready``, from its footprint line), RSS at ready,
-and, read by this script from ``/proc/PID/smaps_rollup`` once every vehicle is ready, RSS
+``ready_s`` (its own process creation to ``ready``, from its footprint line), RSS at ready
+and its peak up to the end of the run (``VmHWM``, before the summary), and, read by this script from ``/proc/PID/smaps_rollup`` once every vehicle is ready, RSS
 and PSS (proportional set size: a page shared by k processes counts 1/k in each).  With
 ``fork`` the vehicles share the pages of the imported modules copy-on-write, so RSS
 over-counts them and PSS is the per-vehicle cost of the team.
@@ -84,6 +84,7 @@ def one(n: int, spawn: str, duration: float) -> None:
     fp = footprints(tmp / "logs")
     ready = [p["ready_s"] for p in fp]
     rss_ready = [p["ready_rss_mb"] for p in fp]
+    rss_peak = [p["peak_rss_mb"] for p in fp]
     rss = [m[0] for m in mem]
     pss = [m[1] for m in mem]
     heavy = sorted({m for p in fp for m in p["heavy_modules"]})
@@ -94,7 +95,7 @@ def one(n: int, spawn: str, duration: float) -> None:
     print(
         f"{spawn:5s} n={n:3d}: join {fig['join_s']:5.1f} s (total {total:5.1f} s, lost "
         f"{len(fig['vehicles_crashed'])}, spawn {fig.get('spawn', 'exec')}) | ready_s {st(ready)}"
-        f" | RSS at ready MB {st(rss_ready)} | after join: RSS MB {st(rss)}, PSS MB {st(pss)}"
+        f" | RSS MB at ready {st(rss_ready)}, peak {st(rss_peak)} | after join: RSS MB {st(rss)}, PSS MB {st(pss)}"
         f" (team PSS {sum(pss):6.0f} MB) | heavy {heavy}",
         flush=True,
     )

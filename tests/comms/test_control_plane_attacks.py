@@ -106,6 +106,8 @@ def test_a_foreign_session_on_every_channel_changes_nothing_and_is_counted(tmp_p
     def progress(k, n, wall, info):
         out = state["out"]
         if k >= 300 and "attacked" not in state and "team/" in str(list(out.captured)):
+            # a fast run can reach tick 300 before the first beat (every 0.25 s) was heard
+            wait_until(lambda: all(c in out.captured for c in CONTROL), 2.0)
             state["attacked"] = k
             for suffix in CONTROL:
                 if suffix in out.captured:  # (the old launcher sent no beat)
