@@ -66,6 +66,7 @@ def _can_fork() -> bool:
 
 def _preload() -> None:
     """Import what every vehicle imports (the modules of ``refswarm vehicle``)."""
+    import numpy.random  # noqa: F401 - imported while a vehicle is built
     import zenoh  # noqa: F401 - the bindings only; no session, so no runtime threads yet
 
     import refswarm.comms.zenoh_security  # noqa: F401
