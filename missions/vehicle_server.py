@@ -276,6 +276,7 @@ class VehicleServer:
         self._answers: list[dict] = []
         self._answered = threading.Condition(self._lock)
         self._gone = False
+        self._argv: list[str] = []
         self._reader = threading.Thread(target=self._read, name="refswarm-forks", daemon=True)
         self._reader.start()
         hello = self._answer(SERVER_START_S)
@@ -297,6 +298,10 @@ class VehicleServer:
                     v._exited(int(msg["code"]))
                 continue
             with self._answered:
+                if "started" in msg:  # known here before its exit can be read
+                    v = ForkedVehicle(int(msg["started"]), self._argv)
+                    self.vehicles[v.pid] = v
+                    msg["vehicle"] = v
                 self._answers.append(msg)
                 self._answered.notify_all()
         # The server is gone: its vehicles die with it (SIGTERM), but their exit status goes
@@ -325,7 +330,8 @@ class VehicleServer:
         ``log``.  RuntimeError if the server cannot."""
         line = json.dumps({"argv": list(argv), "log": str(log) if log is not None else None})
         try:
-            with self._lock:  # the reader must know the pid before its exit can arrive
+            with self._lock:  # one command at a time: its answer is the next one
+                self._argv = list(argv)
                 self.proc.stdin.write(line.encode() + b"\n")
                 self.proc.stdin.flush()
                 end = time.monotonic() + SERVER_START_S
@@ -333,10 +339,8 @@ class VehicleServer:
                     if not self._answered.wait(max(0.0, end - time.monotonic())):
                         break
                 msg = self._answers.pop(0) if self._answers else None
-                if msg is not None and "started" in msg:
-                    v = ForkedVehicle(int(msg["started"]), list(argv))
-                    self.vehicles[v.pid] = v
-                    return v
+                if msg is not None and "vehicle" in msg:
+                    return msg["vehicle"]
         except (BrokenPipeError, OSError) as exc:
             raise RuntimeError(f"the vehicle fork server is gone: {exc}") from None
         raise RuntimeError(f"the vehicle fork server could not fork: {msg}")

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import sys
 import time
 from pathlib import Path
 
@@ -199,3 +200,25 @@ def test_forked_vehicles_die_with_their_fork_server_and_launcher_within_3_s(tmp_
             launcher.wait(5)
         for pid in vehicle_processes(team["run_id"]) if team else ():
             os.kill(pid, signal.SIGKILL)
+
+
+def test_the_server_reports_every_exit_even_of_children_that_exit_at_once(tmp_path):
+    """Twenty vehicles without their arguments exit within milliseconds of their fork: each exit
+    code (2, a one-line error in its log) reaches its handle.  The server is single-threaded
+    before each fork, shrugs off SIGINT/SIGTERM (a Ctrl-C of the process group must not take
+    the vehicles' parent away) and leaves when its pipe closes."""
+    from refswarm.missions.vehicle_server import VehicleServer
+
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    server = VehicleServer(sys.executable, env, "exits", tmp_path / "server.log")
+    try:
+        assert server.threads == 1
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            os.kill(server.proc.pid, sig)
+        kids = [server.spawn(["vehicle", "m.yaml"], tmp_path / f"v{i}.log") for i in range(20)]
+        assert [v.wait(30) for v in kids] == [2] * 20
+        assert "arguments are required: --id" in (tmp_path / "v7.log").read_text()
+        assert server.proc.poll() is None
+    finally:
+        server.close()
+    assert server.proc.returncode == 0
