@@ -64,13 +64,7 @@ def session_config(
     cfg: dict = {
         "mode": mode,
         "scouting": {"multicast": {"enabled": False}},
-        "transport": {
-            "link": {"tx": {"lease": int(lease_ms)}},
-            # no 16 MB shared-memory pool per process (created at the first message above
-            # 3 kB): every refswarm message is small, and the pool was a quarter of a
-            # vehicle's memory
-            "shared_memory": {"transport_optimization": {"enabled": False}},
-        },
+        "transport": {"link": {"tx": {"lease": int(lease_ms)}}},
     }
     if auth:
         cfg["transport"]["auth"] = auth

@@ -84,8 +84,7 @@ def test_forked_vehicles_start_lean_share_their_pages_and_score_as_executed_ones
     of the run), and the forked ones do a fraction of the start-up work (CPU seconds from
     process creation to ``ready``: executed 0.37-0.48 s, forked 0.03 s) with RSS below the
     issue's 60 MB (executed 64.6 MB) and half the proportional set size (PSS 18 vs 34 MB:
-    they share the server's pages copy-on-write); no heavy module in either, and no
-    vehicle grows by Zenoh's shared-memory pool during the run (+16 MB before)."""
+    they share the server's pages copy-on-write); no heavy module in either."""
     res_f, fig_f, logs_f, mem_f = _run(tmp_path, "fork")
     res_e, fig_e, logs_e, mem_e = _run(tmp_path, "exec")
     assert fig_f["spawn"] == "fork" and fig_e["spawn"] == "exec"
@@ -103,8 +102,6 @@ def test_forked_vehicles_start_lean_share_their_pages_and_score_as_executed_ones
         assert f["heavy_modules"] == [] and e["heavy_modules"] == []
         assert f["ready_cpu_s"] < 0.25 * e["ready_cpu_s"], (f, e)
         assert f["ready_rss_mb"] < 60.0, f
-        for x in (f, e):  # Zenoh's 16 MB shared-memory pool (first message > 3 kB) is off
-            assert x["peak_rss_mb"] - x["ready_rss_mb"] < 8.0, x
         assert mem_f[vid]["Pss"] < 0.75 * mem_e[vid]["Pss"], (mem_f, mem_e)
     print(
         "forked vs executed: ready CPU",
