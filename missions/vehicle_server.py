@@ -160,11 +160,14 @@ def serve(cmd_in: int = 0, rep_out: int = 1) -> int:
 
     report({"ready": os.getpid(), "threads": _threads()})
     children: dict[int, int] = {}  # pidfd -> pid
+    ready = select.poll()  # (not select(): no limit on the descriptors' numbers)
+    ready.register(cmd_in, select.POLLIN)
     buf = b""
     while True:
-        readable, _, _ = select.select([cmd_in, *children], [], [])
+        readable = [fd for fd, _ in ready.poll()]
         for fd in readable:
             if fd in children:
+                ready.unregister(fd)
                 pid = children.pop(fd)
                 os.close(fd)
                 _, status = os.waitpid(pid, 0)
@@ -190,7 +193,9 @@ def serve(cmd_in: int = 0, rep_out: int = 1) -> int:
             pid = os.fork()
             if pid == 0:
                 _child(argv, log, [cmd_in, rep_out, *children])
-            children[os.pidfd_open(pid)] = pid
+            fd = os.pidfd_open(pid)
+            children[fd] = pid
+            ready.register(fd, select.POLLIN)
             report({"started": pid})
 
 
@@ -309,12 +314,17 @@ class VehicleServer:
         with self._answered:
             self._gone = True
             self._answered.notify_all()
-            pending = {v.pidfd: v for v in self.vehicles.values() if v.returncode is None}
-        for fd in [fd for fd in pending if fd is None]:
-            pending.pop(fd)._exited(-signal.SIGTERM)
+            left = [v for v in self.vehicles.values() if v.returncode is None]
+        pending = {v.pidfd: v for v in left if v.pidfd is not None}
+        for v in left:
+            if v.pidfd is None:  # no handle on it: it was gone when it was registered
+                v._exited(-signal.SIGTERM)
+        gone = select.poll()
+        for fd in pending:
+            gone.register(fd, select.POLLIN)
         while pending:
-            done, _, _ = select.select(list(pending), [], [])
-            for fd in done:
+            for fd, _ in gone.poll():
+                gone.unregister(fd)
                 pending.pop(fd)._exited(-signal.SIGTERM)
 
     def _answer(self, timeout: float) -> dict | None:
