@@ -1,8 +1,10 @@
 """The process launcher: one ``refswarm vehicle`` process per vehicle, a lockstep clock over Zenoh.
 
 ``run_processes`` opens an embedded Zenoh router on loopback (or uses ``connect``), starts the
-vehicle processes (the team key travels in their environment, never on a command line),
-waits until every vehicle has said ``ready`` and then drives the clock:
+vehicle processes (the team key travels in their environment, never on a command line; on
+Linux forked from one fork server that has imported their modules once,
+:mod:`refswarm.missions.vehicle_server`, else each its own ``refswarm vehicle``), waits until
+every vehicle has said ``ready`` and then drives the clock:
 
 * **lockstep** (default): publish ``clock {to: K, counts, lost}``; every live vehicle runs
   to ``K`` and answers on ``truth/<id>`` then ``ack/<id>``.  A batch is never longer than the
