@@ -26,7 +26,7 @@ import numpy as np
 
 from refswarm.agents.plan import MissionState, TeamPlan, apply_decision
 from refswarm.comms.messages import Decision, quantised_digest
-from refswarm.dynamics.team_reference import team_steps
+from refswarm.dynamics.team_reference import pair_list, team_steps
 from refswarm.dynamics.trajectory_kernel import encode
 
 NEW, DUPLICATE, PENDING, REPLAYED, STALE = "new", "duplicate", "pending", "replayed", "stale"
@@ -56,6 +56,7 @@ class Replica:
         self._obst = np.ascontiguousarray(plan.obstacles, dtype=float).reshape(-1, d)
         self._gains = plan.params.gains
         self._fpar = plan.params.packed
+        self._pairs = pair_list(plan.n, d)  # a cache of the kernel (changes no result)
         self._prog_M: MissionState | None = None
         self._prog = None
 
@@ -118,6 +119,7 @@ class Replica:
             prog.roots,
             self._ext,
             self.acc,
+            *self._pairs,
         )
         self.k = k + nsteps
         self.X = self._hist[self.k % (self.H + 1)]
@@ -195,6 +197,7 @@ class Replica:
         ahead._hist = np.empty((2,) + self.X.shape)
         ahead._hist[self.k % 2] = self.X
         ahead.acc = self.acc.copy()
+        ahead._pairs = pair_list(self.plan.n, self.plan.dim)
         ahead._prog_M = None
         ahead.advance_to(k)
         return ahead.positions().copy()

@@ -124,13 +124,21 @@ def aot_active() -> bool:
     return _AOT is not None
 
 
-def kernel(fn: Callable) -> Callable:
-    """``njit(cache=True)`` with the determinism flags; the plain function under AOT."""
+def kernel(fn: Callable | None = None, *, inline: bool = False) -> Callable:
+    """``njit(cache=True)`` with the determinism flags; the plain function under AOT.
+
+    ``@kernel(inline=True)``: numba inlines the function into its callers (``inline="always"``),
+    so a call inside a loop passes no arrays (numba reference-counts every array passed to a
+    compiled call).
+    """
+    if fn is None:
+        return lambda f: kernel(f, inline=inline)
     if _AOT is not None:
         return fn
     from numba import njit
 
-    return njit(cache=True, error_model="numpy", fastmath=False, parallel=False)(fn)
+    opts = {"inline": "always"} if inline else {}
+    return njit(cache=True, error_model="numpy", fastmath=False, parallel=False, **opts)(fn)
 
 
 def export(name: str, signature: str) -> Callable[[Callable], Callable]:

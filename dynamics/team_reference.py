@@ -114,12 +114,186 @@ class ReferenceParameters:
 
 
 # ------------------------------------------------------------------ compiled kernels
-@kernel
-def _pair_forces(pos, vel, alpha, beta, r_cut, c_damp, r_damp, mask, out):  # pragma: no cover
-    """``out += f_c`` (10.7) and, if ``c_damp > 0``, the closing damping (one pass over pairs).
+#: Skin of the pair list (:func:`_build_pairs`), as a fraction of the largest interaction
+#: radius: the list holds the pairs closer than ``(1 + PAIR_SKIN) r_max`` when it was built and
+#: stays valid while no reference has moved more than ``0.45 PAIR_SKIN r_max`` since.
+PAIR_SKIN = 1.0 / 6.0
 
-    ``beta`` is (1, 1) (shared) or (n, n) (per pair, symmetric).  The third coordinate is
-    used only when ``pos`` is 3-D (scalars, no scratch array, so the loop stays in registers).
+
+@kernel
+def _interaction_r2(fpar):  # pragma: no cover - compiled
+    """Squared radius beyond which a pair contributes nothing: ``r_cut``, or the damping
+    radius if the closing damping is on and reaches further."""
+    rcut2 = fpar[_RCUT] * fpar[_RCUT]
+    if fpar[_CDAMP] > 0.0:
+        return max(rcut2, fpar[_RDAMP] * fpar[_RDAMP])
+    return rcut2
+
+
+@kernel
+def _build_pairs(pos, r2list, ref, plist):  # pragma: no cover - compiled
+    """The pair list at ``pos``: ``plist[i] .. plist[i + 1]`` index the entries of
+    ``plist`` that hold the ``j > i``, ascending, with ``|pos_i - pos_j|^2 < r2list`` (or
+    not comparable: NaN); ``ref`` receives ``pos`` (where the list was built)."""
+    n, dim = pos.shape
+    c = n + 1
+    plist[0] = c
+    for i in range(n):
+        for j in range(i + 1, n):
+            d2 = 0.0
+            for k in range(dim):
+                e = pos[i, k] - pos[j, k]
+                d2 += e * e
+            if not d2 >= r2list:
+                plist[c] = j
+                c += 1
+        plist[i + 1] = c
+    for i in range(n):
+        for k in range(dim):
+            ref[i, k] = pos[i, k]
+
+
+@kernel(inline=True)
+def _refresh_pairs(pos, fpar, ref, plist):  # pragma: no cover - compiled
+    """Rebuild the pair list unless every reference has moved, relative to the team's mean
+    displacement ``c`` since the build, by at most the skin's margin (a NaN anywhere, e.g. a
+    list never built, rebuilds).
+
+    A pair left out was at least ``(1 + s) r_max`` apart at the build; its two ends have moved
+    ``c + e_i`` and ``c + e_j`` with ``|e_i|, |e_j| <= 0.45 s r_max``, so it is now more than
+    ``(1 + 0.1 s) r_max`` apart: beyond every interaction radius.  The list only skips pairs
+    whose term is exactly zero, so the forces do not depend on when it was built.
+    """
+    r2 = _interaction_r2(fpar)
+    r = math.sqrt(r2)
+    thr = 0.45 * PAIR_SKIN * r
+    thr2 = thr * thr
+    n, dim = pos.shape
+    cx = 0.0
+    cy = 0.0
+    cz = 0.0
+    for i in range(n):
+        cx += pos[i, 0] - ref[i, 0]
+        cy += pos[i, 1] - ref[i, 1]
+        if dim == 3:
+            cz += pos[i, 2] - ref[i, 2]
+    cx /= n
+    cy /= n
+    cz /= n
+    for i in range(n):
+        ex = (pos[i, 0] - ref[i, 0]) - cx
+        ey = (pos[i, 1] - ref[i, 1]) - cy
+        d2 = ex * ex + ey * ey
+        if dim == 3:
+            ez = (pos[i, 2] - ref[i, 2]) - cz
+            d2 += ez * ez
+        if not d2 <= thr2:
+            rl = (1.0 + PAIR_SKIN) * r
+            _build_pairs(pos, rl * rl, ref, plist)
+            return
+
+
+#: number of scratch rows of the pair kernel (:func:`pair_scratch`)
+PAIR_ROWS = 9
+
+
+@kernel
+def pair_scratch(n):  # pragma: no cover - compiled
+    """The pair kernel's scratch rows (separate arrays: LLVM vectorises the weight loop over
+    separate arrays, not over rows of one): ``pos_i - pos_j`` (3), ``vel_i - vel_j`` (3),
+    ``beta_ij``, the mask, the weights."""
+    sc = np.zeros((PAIR_ROWS, n if n >= LIST_MIN_N else 0))
+    return (sc[0], sc[1], sc[2], sc[3], sc[4], sc[5], sc[6], sc[7], sc[8])
+
+
+#: rows with fewer listed pairs than this take the scalar per-pair form (same bits)
+SHORT_ROW = 8
+#: teams smaller than this take the scalar form over all pairs ``j > i`` (no list: same bits)
+LIST_MIN_N = 24
+
+
+@kernel(inline=True)
+def _short_row(
+    i, s0, m, direct, pos, vel, alpha, beta, b, shift, rc6, rcut2, c_damp, rd2, mask, plist, out
+):  # pragma: no cover
+    """Row ``i`` of :func:`_pair_forces` pair by pair (a short row, or a small team: the
+    vector loops' set-up would cost more than they save); the same operations, the same order,
+    skipped pairs adding nothing instead of an exact zero.  ``direct``: the pairs are
+    ``j = s0 .. s0 + m - 1`` (no list), else the list's entries ``s0 .. s0 + m - 1``."""
+    three = pos.shape[1] == 3
+    damp = c_damp > 0.0
+    shared = beta.shape[0] == 1
+    r2max = max(rcut2, rd2) if damp else rcut2
+    ird2 = 1.0 / rd2
+    xi = pos[i, 0]
+    yi = pos[i, 1]
+    zi = pos[i, 2] if three else 0.0
+    ax = out[i, 0]
+    ay = out[i, 1]
+    az = out[i, 2] if three else 0.0
+    for p in range(s0, s0 + m):
+        j = p if direct else plist[p]
+        dx = xi - pos[j, 0]
+        dy = yi - pos[j, 1]
+        dz = 0.0
+        d2 = dx * dx + dy * dy
+        if three:
+            dz = zi - pos[j, 2]
+            d2 += dz * dz
+        if d2 >= r2max or not mask[i, j]:
+            continue
+        inv = 1.0 / max(math.sqrt(d2), D_FLOOR)
+        w = 0.0
+        if d2 < rcut2:
+            inv2 = inv * inv
+            inv6 = inv2 * inv2 * inv2
+            if shared:
+                w = (inv6 * (alpha + b * inv6) - shift) * inv
+            else:
+                bij = beta[i, j]
+                w = (inv6 * (alpha + bij * inv6) - (alpha * rc6 + bij * (rc6 * rc6))) * inv
+        if damp and d2 < rd2:
+            s = (vel[i, 0] - vel[j, 0]) * dx + (vel[i, 1] - vel[j, 1]) * dy
+            if three:
+                s += (vel[i, 2] - vel[j, 2]) * dz
+            s *= inv
+            if s < 0.0:
+                u = 1.0 - d2 * ird2
+                w += (c_damp * (u * u)) * (-s) * inv
+        fx = w * dx
+        fy = w * dy
+        ax += fx
+        out[j, 0] -= fx
+        ay += fy
+        out[j, 1] -= fy
+        if three:
+            fz = w * dz
+            az += fz
+            out[j, 2] -= fz
+    out[i, 0] = ax
+    out[i, 1] = ay
+    if three:
+        out[i, 2] = az
+
+
+@kernel(inline=True)
+def _pair_forces(
+    pos, vel, alpha, beta, r_cut, c_damp, r_damp, mask, plist, scr, out
+):  # pragma: no cover
+    """``out += f_c`` (10.7) and, if ``c_damp > 0``, the closing damping, over the pair list.
+
+    ``beta`` is (1, 1) (shared) or (n, n) (per pair, symmetric: the upper triangle is read).
+    ``plist`` is a pair list (:func:`_build_pairs`) holding every pair within the interaction
+    radius; ``scr`` the scratch of :func:`pair_scratch`.  Row by row: the listed pairs'
+    differences are gathered side by side; their weights ``w`` (force on ``i`` =
+    ``w (pos_i - pos_j)``; 0 out of range or masked) are computed in a plain loop without a
+    reduction (vectorised: each lane does the IEEE operations of the scalar per-pair form, so
+    the bits do not depend on the vector width); then they are summed in the fixed order:
+    pairs ``i < j``, ``j`` ascending, each pair's force added to row ``i`` and subtracted from
+    row ``j``, so row ``i`` sums ``j = 0, 1, ..., n - 1`` in that order.  A listed pair out of
+    range adds an exact zero (``out`` never holds ``-0.0``: see :func:`_acceleration`), so the
+    list changes no bit.  (One function body: numba reference-counts the arrays passed to a
+    call, which per row would cost more than the row.)
     """
     n, dim = pos.shape
     three = dim == 3
@@ -129,63 +303,150 @@ def _pair_forces(pos, vel, alpha, beta, r_cut, c_damp, r_damp, mask, out):  # pr
     damp = c_damp > 0.0
     rd2 = r_damp * r_damp
     ird2 = 1.0 / rd2
-    r2max = max(rcut2, rd2) if damp else rcut2
     shared = beta.shape[0] == 1
     b = beta[0, 0]
-    shift_shared = alpha * rc6 + b * (rc6 * rc6)
+    shift = alpha * rc6 + b * (rc6 * rc6)
+    fast = shared and not damp and not three
+    if n < LIST_MIN_N:
+        for i in range(n):
+            _short_row(
+                i,
+                i + 1,
+                n - i - 1,
+                True,
+                pos,
+                vel,
+                alpha,
+                beta,
+                b,
+                shift,
+                rc6,
+                rcut2,
+                c_damp,
+                rd2,
+                mask,
+                plist,
+                out,
+            )
+        return
+    dx, dy, dz, dvx, dvy, dvz, bij, mij, w = scr
     for i in range(n):
+        s0 = plist[i]
+        m = plist[i + 1] - s0
+        if m == 0:
+            continue
+        if m < SHORT_ROW:
+            _short_row(
+                i,
+                s0,
+                m,
+                False,
+                pos,
+                vel,
+                alpha,
+                beta,
+                b,
+                shift,
+                rc6,
+                rcut2,
+                c_damp,
+                rd2,
+                mask,
+                plist,
+                out,
+            )
+            continue
+        # gather row i's listed pairs
         xi = pos[i, 0]
         yi = pos[i, 1]
-        zi = pos[i, 2] if three else 0.0
-        # row i's sum in registers (the same additions in the same order as into out[i]:
-        # out[i] already holds the terms of the pairs (j, i), j < i)
+        for q in range(m):
+            j = plist[s0 + q]
+            dx[q] = xi - pos[j, 0]
+            dy[q] = yi - pos[j, 1]
+            mij[q] = 1.0 if mask[i, j] else 0.0
+        if fast:
+            for q in range(m):
+                ex = dx[q]
+                ey = dy[q]
+                d2 = ex * ex + ey * ey
+                iv = 1.0 / max(math.sqrt(d2), D_FLOOR)
+                inv2 = iv * iv
+                inv6 = inv2 * inv2 * inv2
+                f = (inv6 * (alpha + b * inv6) - shift) * iv
+                w[q] = f if (d2 < rcut2) & (mij[q] != 0.0) else 0.0
+        else:
+            if three:
+                zi = pos[i, 2]
+                for q in range(m):
+                    dz[q] = zi - pos[plist[s0 + q], 2]
+            if damp:
+                ui = vel[i, 0]
+                vi = vel[i, 1]
+                for q in range(m):
+                    j = plist[s0 + q]
+                    dvx[q] = ui - vel[j, 0]
+                    dvy[q] = vi - vel[j, 1]
+                if three:
+                    wi = vel[i, 2]
+                    for q in range(m):
+                        dvz[q] = wi - vel[plist[s0 + q], 2]
+            else:
+                for q in range(m):
+                    dvx[q] = 0.0
+                    dvy[q] = 0.0
+            if shared:
+                for q in range(m):
+                    bij[q] = b
+            else:
+                for q in range(m):
+                    bij[q] = beta[i, plist[s0 + q]]
+            # 2-D: dz and dvz are 0, so the third terms add exact zeros (d2 >= 0; a -0.0
+            # closing rate becomes +0.0, which is not < 0 either)
+            for q in range(m):
+                ex = dx[q]
+                ey = dy[q]
+                ez = dz[q]
+                d2 = ex * ex + ey * ey + ez * ez
+                iv = 1.0 / max(math.sqrt(d2), D_FLOOR)
+                inv2 = iv * iv
+                inv6 = inv2 * inv2 * inv2
+                bb = bij[q]
+                f = (inv6 * (alpha + bb * inv6) - (alpha * rc6 + bb * (rc6 * rc6))) * iv
+                f = f if d2 < rcut2 else 0.0
+                sd = (dvx[q] * ex + dvy[q] * ey + dvz[q] * ez) * iv
+                u = 1.0 - d2 * ird2
+                g = f + (c_damp * (u * u)) * (-sd) * iv
+                f = g if damp & (d2 < rd2) & (sd < 0.0) else f
+                w[q] = f if mij[q] != 0.0 else 0.0
+        # the fixed-order sums; row i's in registers (the same additions in the same order
+        # as into out[i]: out[i] already holds the terms of the pairs (j, i), j < i)
         ax = out[i, 0]
         ay = out[i, 1]
-        az = out[i, 2] if three else 0.0
-        for j in range(i + 1, n):
-            if not mask[i, j]:
-                continue
-            dx = xi - pos[j, 0]
-            dy = yi - pos[j, 1]
-            d2 = dx * dx + dy * dy
-            dz = 0.0
-            if three:
-                dz = zi - pos[j, 2]
-                d2 += dz * dz
-            if d2 >= r2max:
-                continue
-            inv = 1.0 / max(math.sqrt(d2), D_FLOOR)
-            w = 0.0
-            if d2 < rcut2:
-                inv2 = inv * inv
-                inv6 = inv2 * inv2 * inv2
-                if shared:
-                    w = (inv6 * (alpha + b * inv6) - shift_shared) * inv
-                else:
-                    bij = beta[i, j]
-                    w = (inv6 * (alpha + bij * inv6) - (alpha * rc6 + bij * (rc6 * rc6))) * inv
-            if damp and d2 < rd2:
-                s = (vel[i, 0] - vel[j, 0]) * dx + (vel[i, 1] - vel[j, 1]) * dy
-                if three:
-                    s += (vel[i, 2] - vel[j, 2]) * dz
-                s *= inv
-                if s < 0.0:
-                    u = 1.0 - d2 * ird2
-                    w += (c_damp * (u * u)) * (-s) * inv
-            fx = w * dx
-            fy = w * dy
-            ax += fx
-            out[j, 0] -= fx
-            ay += fy
-            out[j, 1] -= fy
-            if three:
-                fz = w * dz
+        if three:
+            az = out[i, 2]
+            for q in range(m):
+                j = plist[s0 + q]
+                fx = w[q] * dx[q]
+                fy = w[q] * dy[q]
+                fz = w[q] * dz[q]
+                ax += fx
+                out[j, 0] -= fx
+                ay += fy
+                out[j, 1] -= fy
                 az += fz
                 out[j, 2] -= fz
+            out[i, 2] = az
+        else:
+            for q in range(m):
+                j = plist[s0 + q]
+                fx = w[q] * dx[q]
+                fy = w[q] * dy[q]
+                ax += fx
+                out[j, 0] -= fx
+                ay += fy
+                out[j, 1] -= fy
         out[i, 0] = ax
         out[i, 1] = ay
-        if three:
-            out[i, 2] = az
 
 
 @kernel
@@ -232,11 +493,17 @@ def _limit(acc, vel, accel_max, speed_max):  # pragma: no cover
             acc[i, k] = acc[i, k] * scale
 
 
-@kernel
-def _acceleration(X, dim, des, gains, fpar, beta, mask, obstacles, acc):  # pragma: no cover
+@kernel(inline=True)
+def _acceleration(
+    X, dim, des, gains, fpar, beta, mask, obstacles, pref, plist, sc, acc
+):  # pragma: no cover
     """``acc`` = (10.1)+(10.4)+(10.7)+(10.8) (+ damping, limits) at the stacked state ``X``.
 
-    ``des`` is (3, n, dim): desired position, velocity, acceleration.
+    ``des`` is (3, n, dim): desired position, velocity, acceleration; ``pref``, ``plist`` the
+    pair list and where it was built (:func:`_refresh_pairs` keeps it valid), ``sc`` the pair
+    scratch.  The desired terms are normalised by ``+ 0.0`` (``-0.0`` becomes ``+0.0``, every
+    other value is unchanged), so the pair sums never hold ``-0.0`` and adding a zero pair
+    term is exact whatever its sign.
     """
     n = X.shape[0]
     pos = X[:, :dim]
@@ -247,17 +514,21 @@ def _acceleration(X, dim, des, gains, fpar, beta, mask, obstacles, acc):  # prag
         for k in range(dim):
             acc[i, k] = (
                 des[2, i, k] + a_i * (des[1, i, k] - vel[i, k]) + w2 * (des[0, i, k] - pos[i, k])
-            )
-    _pair_forces(pos, vel, fpar[_ALPHA], beta, fpar[_RCUT], fpar[_CDAMP], fpar[_RDAMP], mask, acc)
+            ) + 0.0
+    if n >= LIST_MIN_N:
+        _refresh_pairs(pos, fpar, pref, plist)
+    _pair_forces(
+        pos, vel, fpar[_ALPHA], beta, fpar[_RCUT], fpar[_CDAMP], fpar[_RDAMP], mask, plist, sc, acc
+    )
     if obstacles.shape[0] > 0:
         _obstacle_forces(pos, obstacles, fpar[_GAMMA], fpar[_ROBST], acc)
     if fpar[_AMAX] > 0.0:
         _limit(acc, vel, fpar[_AMAX], fpar[_VMAX])
 
 
-@kernel
+@kernel(inline=True)
 def _rk4(
-    X, h, des, gains, fpar, betas, mask, obstacles, X_new, acc0, ks, Xs, acc
+    X, h, des, gains, fpar, betas, mask, obstacles, X_new, acc0, ks, Xs, acc, pref, plist, sc
 ):  # pragma: no cover
     """:func:`rk4_kernel` on caller-supplied scratch: ``ks`` (4, n, 2 dim) holds the stage
     derivatives, ``Xs`` (n, 2 dim) the stage state, ``acc`` (n, dim) the stage accelerations."""
@@ -273,7 +544,7 @@ def _rk4(
                 for k in range(m):
                     Xs[i, k] = X[i, k] + c * kp[i, k]
         e = 0 if s == 0 else (2 if s == 3 else 1)
-        _acceleration(Xs, dim, des[e], gains, fpar, betas[e], mask, obstacles, acc)
+        _acceleration(Xs, dim, des[e], gains, fpar, betas[e], mask, obstacles, pref, plist, sc, acc)
         kc = ks[s]
         for i in range(n):
             for k in range(dim):
@@ -303,7 +574,10 @@ def rk4_kernel(X, h, des, gains, fpar, betas, mask, obstacles, X_new, acc0):  # 
     ks = np.empty((4, n, m))
     Xs = np.empty((n, m))
     acc = np.empty((n, m // 2))
-    _rk4(X, h, des, gains, fpar, betas, mask, obstacles, X_new, acc0, ks, Xs, acc)
+    pref = np.full((n, m // 2), np.nan)
+    plist = np.empty(n + 1 + n * (n - 1) // 2, dtype=np.int32)
+    sc = pair_scratch(n)
+    _rk4(X, h, des, gains, fpar, betas, mask, obstacles, X_new, acc0, ks, Xs, acc, pref, plist, sc)
 
 
 #: indices of ``ramp`` (:func:`team_steps`): the shared beta's log-ramp, how pairs scale it
@@ -312,7 +586,8 @@ def rk4_kernel(X, h, des, gains, fpar, betas, mask, obstacles, X_new, acc0):  # 
 _B_START, _B_DUR, _B_FROM, _B_TO, _S_MODE, _S_START, _S_DUR = range(7)
 _STEPS_SIGNATURE = (
     "void(f8[:, :, ::1], i8, i8, f8, f8[:, ::1], f8[::1], f8[::1], f8[:, ::1], f8[:, ::1],"
-    " b1[:, ::1], f8[:, ::1], i8[:, ::1], f8[::1], i8[::1], f8[:, :, :, ::1], f8[:, ::1])"
+    " b1[:, ::1], f8[:, ::1], i8[:, ::1], f8[::1], i8[::1], f8[:, :, :, ::1], f8[:, ::1],"
+    " f8[:, ::1], i4[::1])"
 )
 
 
@@ -347,7 +622,24 @@ def _betas_at(t, ramp, S0, S1, out):  # pragma: no cover
 @export("team_steps", _STEPS_SIGNATURE)
 @kernel
 def team_steps(
-    hist, k0, nsteps, h, gains, fpar, ramp, S0, S1, mask, obstacles, nodes, q, roots, ext, acc0
+    hist,
+    k0,
+    nsteps,
+    h,
+    gains,
+    fpar,
+    ramp,
+    S0,
+    S1,
+    mask,
+    obstacles,
+    nodes,
+    q,
+    roots,
+    ext,
+    acc0,
+    pref,
+    plist,
 ):  # pragma: no cover
     """``nsteps`` RK4 steps of the team from ``X[k0]``, the whole step compiled.
 
@@ -359,7 +651,9 @@ def team_steps(
     ``nsteps`` is 1), each value at ``t_{k+1}`` reused as the next step's ``t_k``.  ``beta``
     at the same times is :func:`_betas_at` of ``ramp``, ``S0``, ``S1`` (the pair scales, (n, n),
     or (1, 1) when unused).  ``acc0`` receives the reference accelerations at the last step's
-    ``t_k``.
+    ``t_k``.  ``pref`` (n, dim) and ``plist`` (n + 1 + n (n - 1) / 2,) hold the caller's pair
+    list (:func:`_refresh_pairs`; ``pref`` all NaN: not built yet), a cache that changes no
+    result.
     """
     H1, n, m = hist.shape
     dim = m // 2
@@ -368,6 +662,7 @@ def team_steps(
     ks = np.empty((4, n, m))
     Xs = np.empty((n, m))
     acc = np.empty((n, dim))
+    sc = pair_scratch(n)
     nb = 1 if ramp[_S_MODE] == 0.0 else n
     betas = np.empty((3, nb, nb))
     for step in range(nsteps):
@@ -400,6 +695,9 @@ def team_steps(
             ks,
             Xs,
             acc,
+            pref,
+            plist,
+            sc,
         )
 
 
@@ -412,6 +710,19 @@ def _beta_array(beta) -> np.ndarray:
 
 def _mask(pair_mask: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(pair_mask, dtype=np.bool_)
+
+
+def pair_list(n: int, dim: int) -> tuple[np.ndarray, np.ndarray]:
+    """An empty pair list for an ``n``-vehicle team (``pref``, ``plist`` of :func:`team_steps`):
+    built by the kernel on first use, rebuilt when a reference has moved too far."""
+    return np.full((n, dim), np.nan), np.empty(n + 1 + n * (n - 1) // 2, dtype=np.int32)
+
+
+def _all_pairs(pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The pair list holding every pair and a pair scratch (for the one-off evaluations)."""
+    ref, plist = pair_list(pos.shape[0], pos.shape[1])
+    _build_pairs(pos, np.inf, ref, plist)
+    return plist, pair_scratch(pos.shape[0])
 
 
 def limit_acceleration(
@@ -465,7 +776,16 @@ def collision_force(
     out = np.zeros_like(pos)
     vel = np.zeros_like(pos)
     _pair_forces(
-        pos, vel, float(alpha), _beta_array(beta), float(r_cut), 0.0, 1.0, _mask(pair_mask), out
+        pos,
+        vel,
+        float(alpha),
+        _beta_array(beta),
+        float(r_cut),
+        0.0,
+        1.0,
+        _mask(pair_mask),
+        *_all_pairs(pos),
+        out,
     )
     return out
 
@@ -497,6 +817,7 @@ def closing_damping_force(
         float(c),
         float(r_damping),
         _mask(pair_mask),
+        *_all_pairs(pos),
         out,
     )
     return out
@@ -537,8 +858,20 @@ def team_acceleration(
     acc = np.empty((X.shape[0], d))
     des = np.ascontiguousarray(np.stack(desired), dtype=float)
     obst = np.ascontiguousarray(obstacles, dtype=float).reshape(-1, d)
+    pref, plist = pair_list(X.shape[0], d)
     _acceleration(
-        X, d, des, params.gains, params.packed, _beta_array(beta), _mask(pair_mask), obst, acc
+        X,
+        d,
+        des,
+        params.gains,
+        params.packed,
+        _beta_array(beta),
+        _mask(pair_mask),
+        obst,
+        pref,
+        plist,
+        pair_scratch(X.shape[0]),
+        acc,
     )
     return acc
 
@@ -610,6 +943,7 @@ def warm_up() -> None:
         prog.roots,
         np.zeros((3, 1, 3, 2)),
         np.zeros((2, 2)),
+        *pair_list(2, 2),
     )
     team_acceleration(X, (np.zeros((2, 2)),) * 3, params, np.ones((2, 2)), mask, obst)
     limit_acceleration(X[:, 2:], X[:, 2:], 2.0, None)
@@ -625,6 +959,7 @@ __all__ = [
     "collision_force",
     "limit_acceleration",
     "obstacle_force",
+    "pair_list",
     "pair_potential_zero",
     "phi",
     "rk4_kernel",
