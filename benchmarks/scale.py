@@ -59,6 +59,7 @@ def cpu_per_call(fn, budget_s: float = 0.6, min_calls: int = 5) -> float:
 
 
 def replica_rows(sizes) -> None:
+    from kernel_revision import BEFORE_PAIR_LIST, previous_step
     from replica_step import make_plan
 
     print(
@@ -68,7 +69,12 @@ def replica_rows(sizes) -> None:
     )
     print(
         f"{'n':>5} {'numpy':>11} {'compiled':>11} {'speed-up':>9} {'x real time':>12}"
-        f" {'batch/step':>11} {'x real time':>12} {'max|dX|':>9}  goal"
+        f" {'batch/step':>11} {'x real time':>12} {'max|dX|':>9} {'before':>10} {'gain':>6}"
+        "  goal"
+    )
+    print(
+        f"  (before: the compiled step of {BEFORE_PAIR_LIST}, no pair list, scalar pair loop,"
+        " same run; gain = before / compiled)"
     )
     goals = {4: "<= 5 us", 64: "<= 50 us", 256: "<= 333 us (30x)"}
     for n in sizes:
@@ -87,17 +93,21 @@ def replica_rows(sizes) -> None:
         def batch():
             bat.advance_to(bat.k + 100)  # noqa: B023
 
-        old, new, many = [], [], []
+        prev = Replica(plan, 10)
+        prev_step = previous_step(prev)
+        prev_step()
+        old, new, many, before = [], [], [], []
         for _ in range(3):
             old.append(cpu_per_call(numpy_step, 0.4 if n < 256 else 1.0))
             new.append(cpu_per_call(rep.step, 0.4))
             many.append(cpu_per_call(batch, 0.4, 2) / 100)
+            before.append(cpu_per_call(prev_step, 0.4))
         a, b = Replica(plan, 10), plan.X0.copy()
         for j in range(50):
             a.step()
             b, _ = oracle.rk4_step(b, j, plan.initial_state(), plan)
         err = float(np.max(np.abs(a.X - b)))
-        o, c, m = min(old), min(new), min(many)
+        o, c, m, p = min(old), min(new), min(many), min(before)
         g = goals.get(n, "")
         met = ""
         if g:
@@ -105,7 +115,8 @@ def replica_rows(sizes) -> None:
             met = "met" if c * 1e6 <= limit else "NOT met"
         print(
             f"{n:5d} {o * 1e6:8.1f} us {c * 1e6:8.1f} us {o / c:8.1f}x {0.01 / c:11.0f}x"
-            f" {m * 1e6:8.1f} us {0.01 / m:11.0f}x {err:9.1e}  {g} {met}"
+            f" {m * 1e6:8.1f} us {0.01 / m:11.0f}x {err:9.1e} {p * 1e6:7.1f} us {p / c:5.2f}x"
+            f"  {g} {met}"
         )
 
 

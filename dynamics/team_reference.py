@@ -197,13 +197,10 @@ def _refresh_pairs(pos, fpar, ref, plist):  # pragma: no cover - compiled
 PAIR_ROWS = 9
 
 
-@kernel
-def pair_scratch(n):  # pragma: no cover - compiled
-    """The pair kernel's scratch rows (separate arrays: LLVM vectorises the weight loop over
-    separate arrays, not over rows of one): ``pos_i - pos_j`` (3), ``vel_i - vel_j`` (3),
-    ``beta_ij``, the mask, the weights."""
-    sc = np.zeros((PAIR_ROWS, n if n >= LIST_MIN_N else 0))
-    return (sc[0], sc[1], sc[2], sc[3], sc[4], sc[5], sc[6], sc[7], sc[8])
+def pair_scratch(n: int) -> np.ndarray:
+    """The pair kernel's scratch, ``(PAIR_ROWS, n)`` zeros: the rows ``pos_i - pos_j`` (3),
+    ``vel_i - vel_j`` (3), ``beta_ij``, the mask, the weights (no rows below ``LIST_MIN_N``)."""
+    return np.zeros((PAIR_ROWS, n if n >= LIST_MIN_N else 0))
 
 
 #: rows with fewer listed pairs than this take the scalar per-pair form (same bits)
@@ -329,7 +326,15 @@ def _pair_forces(
                 out,
             )
         return
-    dx, dy, dz, dvx, dvy, dvz, bij, mij, w = scr
+    dx = scr[0]
+    dy = scr[1]
+    dz = scr[2]  # stays 0 in 2-D: the general loop then adds exact zeros
+    dvx = scr[3]
+    dvy = scr[4]
+    dvz = scr[5]  # idem
+    bij = scr[6]
+    mij = scr[7]
+    w = scr[8]
     for i in range(n):
         s0 = plist[i]
         m = plist[i + 1] - s0
@@ -576,7 +581,7 @@ def rk4_kernel(X, h, des, gains, fpar, betas, mask, obstacles, X_new, acc0):  # 
     acc = np.empty((n, m // 2))
     pref = np.full((n, m // 2), np.nan)
     plist = np.empty(n + 1 + n * (n - 1) // 2, dtype=np.int32)
-    sc = pair_scratch(n)
+    sc = np.zeros((PAIR_ROWS, n if n >= LIST_MIN_N else 0))
     _rk4(X, h, des, gains, fpar, betas, mask, obstacles, X_new, acc0, ks, Xs, acc, pref, plist, sc)
 
 
@@ -662,7 +667,7 @@ def team_steps(
     ks = np.empty((4, n, m))
     Xs = np.empty((n, m))
     acc = np.empty((n, dim))
-    sc = pair_scratch(n)
+    sc = np.zeros((PAIR_ROWS, n if n >= LIST_MIN_N else 0))
     nb = 1 if ramp[_S_MODE] == 0.0 else n
     betas = np.empty((3, nb, nb))
     for step in range(nsteps):
