@@ -44,6 +44,7 @@ class Replica:
         self._hist = np.empty((self.H + 1,) + plan.X0.shape)
         self._hist[0] = plan.X0
         self.X = self._hist[0]  # X[k] is the ring's slot k % (H + 1), written in place
+        self._written = 1  # slots 0 .. _written - 1 have been written (all once it wraps)
         self.log: list[Decision] = []
         self._orders: list[tuple[int, int, int]] = []
         self._keys: set[tuple[int, int]] = set()
@@ -59,6 +60,25 @@ class Replica:
         self._pairs = pair_list(plan.n, d)  # a cache of the kernel (changes no result)
         self._prog_M: MissionState | None = None
         self._prog = None
+
+    def __deepcopy__(self, memo) -> Replica:
+        """An exact copy (a speculative batch's checkpoint copies the whole vehicle every
+        batch): the history ring's slots not yet written (ticks beyond ``k`` before the ring
+        has wrapped: never read) are left unfilled, so a copy early in a run costs the ticks
+        it holds, not the whole horizon (64 teammates, 30 s horizon: 6 MB)."""
+        import copy
+
+        new = Replica.__new__(Replica)
+        memo[id(self)] = new
+        d = dict(self.__dict__)
+        hist = d.pop("_hist")
+        d.pop("X")
+        new.__dict__.update(copy.deepcopy(d, memo))
+        written = min(self._written, hist.shape[0])
+        new._hist = np.empty_like(hist)
+        new._hist[:written] = hist[:written]
+        new.X = new._hist[self.k % (self.H + 1)]
+        return new
 
     # ----------------------------------------------------------------- integration
     def _load(self, M: MissionState) -> None:
@@ -122,6 +142,7 @@ class Replica:
             *self._pairs,
         )
         self.k = k + nsteps
+        self._written = max(self._written, self.k + 1)
         self.X = self._hist[self.k % (self.H + 1)]
 
     def step(self) -> None:

@@ -59,6 +59,9 @@ from refswarm.missions.lifetime import (
 )
 
 KEY_ENV = "REFSWARM_KEY"
+#: A directory: every vehicle process runs under ``cProfile`` and leaves its statistics there
+#: (``vehicle-<id>.prof``, for ``python -m pstats``): where a vehicle's CPU goes in a real run.
+PROFILE_ENV = "REFSWARM_PROFILE"
 #: After a signal, how long the summary may take to be confirmed (``bye``).
 SIGNAL_BYE_S = 1.0
 
@@ -242,7 +245,19 @@ def run_vehicle(args) -> int:
     The process ends here (``os._exit`` once its output is flushed and its Zenoh session
     closed): the interpreter's own shutdown with Zenoh's runtime loaded takes about a second,
     too long for a prompt stop."""
+    prof_dir = os.environ.get(PROFILE_ENV)
+    if prof_dir:
+        import cProfile
+
+        prof = cProfile.Profile(time.thread_time)  # this thread's CPU, not the wall
+        prof.enable()
     rc = _run_vehicle(args)
+    if prof_dir:
+        prof.disable()
+        prof.dump_stats(str(Path(prof_dir) / f"vehicle-{args.id}.prof"))
+        cpu = time.process_time()
+        main = time.thread_time()
+        Path(prof_dir, f"vehicle-{args.id}.cpu").write_text(f"{cpu} {main}\n")
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(rc)

@@ -77,3 +77,25 @@ def test_a_small_discrepancy_never_heals():
     twin = Replica(plan, 10)
     twin.advance_to(4000)
     assert twin.digest() == a.digest() and a.digest() != b.digest()
+
+
+def test_a_deep_copy_continues_bit_for_bit_and_replays_from_its_history():
+    """The checkpoint of a speculative batch is a deep copy: copied before the ring has
+    wrapped (its unwritten slots are not copied) and after, it goes on like the original,
+    also when a late decision rewinds it into the copied history."""
+    import copy
+
+    plan = _plan()
+    for k_copy in (400, 3500):  # before and after the 3001-slot ring wraps
+        a = Replica(plan, 3000)
+        a.advance_to(k_copy)
+        b = copy.deepcopy(a)
+        assert b._hist is not a._hist and np.shares_memory(b.X, b._hist)
+        dec = Decision(1, 1, 2, k_copy - 300)  # late: both rewind 300 ticks
+        for rep in (a, b):
+            assert rep.insert(dec) == REPLAYED
+            rep.advance_to(k_copy + 200)
+        assert np.array_equal(a.X, b.X)
+        assert np.array_equal(
+            a.history(k_copy - 350, k_copy + 200), b.history(k_copy - 350, k_copy + 200)
+        )
