@@ -22,7 +22,10 @@ which is (10.1) driven by the reference input (10.4), ``A_ri = 2 zeta_i omega_0i
 The hot path is one numba kernel, :func:`rk4_kernel`: the four stages of a classical RK4 step
 of the whole team, fused, with pair, damping and obstacle forces and the limits evaluated by
 plain loops in a fixed order (pairs ``i < j`` in row order, each pair added to ``i`` and
-subtracted from ``j``, so row ``i`` always sums ``j = 0, 1, ..., n-1``).  Determinism contract
+subtracted from ``j``, so row ``i`` always sums ``j = 0, 1, ..., n-1``; the pairs are visited
+through a pair list with a skin that only skips pairs beyond every interaction radius, and a
+row's pair weights are computed in vectorised loops, neither of which changes a bit: see
+:func:`_pair_forces`).  Determinism contract
 (``docs/determinism.md``): no ``fastmath`` (no reassociation, no FMA contraction), no
 ``parallel``, only ``+ - * /`` and ``sqrt`` (correctly rounded), ``cache=True``.  Two replicas
 holding the same state and mission state therefore compute the same bits.  The numpy form this
