@@ -6,8 +6,10 @@ Run from the repository root (``--quick`` skips the 64-vehicle and the 256-teamm
     OPENBLAS_NUM_THREADS=1 nice -n 10 python benchmarks/scale.py [--quick] [--no-missions]
 
 1. One replica RK4 step (dt_ref 0.01 s) for 4/16/64/256 teammates: the numpy form (the test
-   oracle, ``tests/dynamics/team_reference_oracle.py``) and the compiled kernel, interleaved
-   rounds, CPU seconds per step (``time.process_time``), largest state difference.
+   oracle, ``tests/dynamics/team_reference_oracle.py``), the compiled kernel and the compiled
+   kernel before the pair list (``benchmarks/kernel_revision.py``), interleaved rounds, CPU
+   seconds per step (``time.process_time``), largest state difference.  1b: the speculative
+   batch's checkpoint of one vehicle of 64, before and now.
 2. Vehicle-kind ticks: the point mass (full state and position-only) and ``auv`` Python steps
    (the test oracles, ``tests/agents/pointmass_oracle.py``, ``auv_oracle.py``) beside the
    compiled ticks; the flyable quadrotor at 5 ms (not compiled: one column).
@@ -117,6 +119,53 @@ def replica_rows(sizes) -> None:
             f"{n:5d} {o * 1e6:8.1f} us {c * 1e6:8.1f} us {o / c:8.1f}x {0.01 / c:11.0f}x"
             f" {m * 1e6:8.1f} us {0.01 / m:11.0f}x {err:9.1e} {p * 1e6:7.1f} us {p / c:5.2f}x"
             f"  {g} {met}"
+        )
+
+
+def checkpoint_rows() -> None:
+    """The speculative batch's checkpoint (a deep copy of one vehicle, its endpoint, plan and
+    targets shared, as ``missions/vehicle_process.py`` makes it) of a 64-vehicle ``ideal``
+    team in-process, at several ticks: the replica's own copy (unwritten history slots left
+    out) beside the plain deep copy it replaced, same run."""
+    import copy
+
+    from refswarm.missions.build import build
+    from refswarm.missions.loader import load
+
+    print(
+        "\n== 1b. speculative-batch checkpoint, one vehicle of 64 `ideal` (30 s history):"
+        " plain deep copy (before) vs the replica's copy (now), CPU per checkpoint"
+    )
+    p = Path(tempfile.mkdtemp(prefix="refswarm-scale-")) / "ideal-64.yaml"
+    p.write_text(yaml.safe_dump(ideal_team(64, 40.0)))
+    m, lines, _ = load(p)
+    scn = build(m, lines, str(p))
+    v = scn.vehicles[0]
+
+    def checkpoint() -> None:
+        ep = v.channel.ep
+        memo = {id(ep): ep, id(v.replica.plan): v.replica.plan, id(v.targets): v.targets}
+        copy.deepcopy(v, memo)
+
+    own = Replica.__deepcopy__
+    k = 0
+    for stop in (100, 1000, 3500):
+        while k < stop:
+            for w in scn.vehicles:
+                w.tick(k)
+            k += 1
+        now, before = [], []
+        for _ in range(3):
+            now.append(cpu_per_call(checkpoint, 0.3))
+            del Replica.__deepcopy__
+            try:
+                before.append(cpu_per_call(checkpoint, 0.3))
+            finally:
+                Replica.__deepcopy__ = own
+        b, c = min(before), min(now)
+        print(
+            f"  tick {k:5d}: before {b * 1e3:6.2f} ms, now {c * 1e3:6.2f} ms ({b / c:4.1f}x);"
+            f" per tick of a 50-tick batch {c / 50 * 1e6:5.1f} us"
         )
 
 
@@ -352,6 +401,7 @@ def main() -> None:
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     if not a.missions_only:
         replica_rows((4, 16, 64) if a.quick else (4, 16, 64, 256))
+        checkpoint_rows()
         kind_rows()
         ch2_rows()
     if not a.no_missions:
