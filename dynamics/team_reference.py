@@ -44,7 +44,7 @@ from refswarm.dynamics.trajectory_kernel import eval_nodes, log_ramp_k, smoothst
 D_FLOOR = 1e-3
 
 # indices of the packed float parameters of the kernels (``ReferenceParameters.packed``)
-_ALPHA, _RCUT, _CDAMP, _RDAMP, _GAMMA, _ROBST, _AMAX, _VMAX = range(8)
+_ALPHA, _RCUT, _CDAMP, _RDAMP, _GAMMA, _ROBST, _AMAX, _VMAX, _ODAMP, _RODAMP = range(10)
 
 
 @dataclass(frozen=True)
@@ -66,6 +66,8 @@ class ReferenceParameters:
     speed_max: float | None = None
     closing_damping: float = 0.0
     r_damping: float = 5.0
+    obstacle_damping: float = 0.0
+    r_obstacle_damping: float = 4.0
 
     def __post_init__(self) -> None:
         z = np.asarray(self.zeta, dtype=float)
@@ -82,6 +84,8 @@ class ReferenceParameters:
                 raise ValueError(f"{name} must be positive (or None: no limit), got {val!r}")
         if not (self.closing_damping >= 0 and self.r_damping > 0):
             raise ValueError("closing_damping must be >= 0 and r_damping > 0")
+        if not (self.obstacle_damping >= 0 and self.r_obstacle_damping > 0):
+            raise ValueError("obstacle_damping must be >= 0 and r_obstacle_damping > 0")
         if self.speed_max is not None and self.accel_max is None:
             raise ValueError("speed_max needs accel_max (the governor is scaled by it)")
         object.__setattr__(self, "zeta", z)
@@ -100,6 +104,8 @@ class ReferenceParameters:
                 self.r_obstacle,
                 0.0 if self.accel_max is None else self.accel_max,
                 0.0 if self.speed_max is None else self.speed_max,
+                self.obstacle_damping,
+                self.r_obstacle_damping,
             ]
         )
         object.__setattr__(self, "packed", packed)
@@ -189,21 +195,39 @@ def _pair_forces(pos, vel, alpha, beta, r_cut, c_damp, r_damp, mask, out):  # pr
 
 
 @kernel
-def _obstacle_forces(pos, obstacles, gamma, r_obstacle, out):  # pragma: no cover
-    """``out += f_o`` (10.8), obstacles in their order for every reference."""
+def _obstacle_forces(
+    pos, vel, obstacles, gamma, r_obstacle, c_damp, r_damp, out
+):  # pragma: no cover
+    """``out += f_o`` (10.8) and, if ``c_damp > 0``, the approach damping
+    (:func:`obstacle_damping_force`), obstacles in their order for every reference."""
     n, dim = pos.shape
     ro2 = r_obstacle * r_obstacle
     iro2 = 1.0 / ro2
+    damp = c_damp > 0.0
+    rd2 = r_damp * r_damp
+    ird2 = 1.0 / rd2
+    r2max = max(ro2, rd2) if damp else ro2
     for i in range(n):
         for o in range(obstacles.shape[0]):
             d2 = 0.0
             for k in range(dim):
                 dx = pos[i, k] - obstacles[o, k]
                 d2 += dx * dx
-            if d2 >= ro2:
+            if d2 >= r2max:
                 continue
             d2 = max(d2, D_FLOOR * D_FLOOR)
-            w = gamma * (1.0 / d2 - iro2) / math.sqrt(d2)
+            w = 0.0
+            if d2 < ro2:
+                w = gamma * (1.0 / d2 - iro2) / math.sqrt(d2)
+            if damp and d2 < rd2:
+                inv = 1.0 / math.sqrt(d2)
+                s = 0.0
+                for k in range(dim):
+                    s += vel[i, k] * (pos[i, k] - obstacles[o, k])
+                s *= inv
+                if s < 0.0:
+                    u = 1.0 - d2 * ird2
+                    w += (c_damp * (u * u)) * (-s) * inv
             for k in range(dim):
                 out[i, k] += w * (pos[i, k] - obstacles[o, k])
 
@@ -250,7 +274,9 @@ def _acceleration(X, dim, des, gains, fpar, beta, mask, obstacles, acc):  # prag
             )
     _pair_forces(pos, vel, fpar[_ALPHA], beta, fpar[_RCUT], fpar[_CDAMP], fpar[_RDAMP], mask, acc)
     if obstacles.shape[0] > 0:
-        _obstacle_forces(pos, obstacles, fpar[_GAMMA], fpar[_ROBST], acc)
+        _obstacle_forces(
+            pos, vel, obstacles, fpar[_GAMMA], fpar[_ROBST], fpar[_ODAMP], fpar[_RODAMP], acc
+        )
     if fpar[_AMAX] > 0.0:
         _limit(acc, vel, fpar[_AMAX], fpar[_VMAX])
 
@@ -514,7 +540,32 @@ def obstacle_force(
     pos = np.ascontiguousarray(pos, dtype=float)
     out = np.zeros_like(pos)
     obst = np.ascontiguousarray(obstacles, dtype=float).reshape(-1, pos.shape[1])
-    _obstacle_forces(pos, obst, float(gamma), float(r_obstacle), out)
+    _obstacle_forces(pos, np.zeros_like(pos), obst, float(gamma), float(r_obstacle), 0.0, 1.0, out)
+    return out
+
+
+def obstacle_damping_force(
+    pos: np.ndarray, vel: np.ndarray, obstacles: np.ndarray, c: float, r_damping: float
+) -> np.ndarray:
+    """Anticipatory obstacle term (EXTENSION of (10.8), not in the dissertation).
+
+    ``f_i = sum_j c w(d_ij) max(-s_ij, 0) u_ij`` with ``u_ij`` the unit vector from obstacle
+    ``j`` to reference ``i``, the approach rate ``s_ij = v_i . u_ij`` (negative when ``i``
+    heads for the obstacle) and ``w = (1 - d^2/r_d^2)^2`` for ``d < r_d`` (C^1 at the
+    cut-off).  The obstacle law (10.8) is steep only within about 1 m, so a reference that
+    grazes an obstacle at speed is turned by a short, large acceleration (16 m/s^2 measured
+    with target-detection-pointmass) that an 8 N vehicle cannot follow: it lags 0.6 m and
+    passes closer than its reference.  This term starts the turn from ``r_d`` on, in
+    proportion to the approach speed; a reference moving along or away from the obstacle is
+    not touched (the pair analogue is :func:`closing_damping_force`).
+    """
+    pos = np.ascontiguousarray(pos, dtype=float)
+    out = np.zeros_like(pos)
+    obst = np.ascontiguousarray(obstacles, dtype=float).reshape(-1, pos.shape[1])
+    # gamma = 0: the (10.8) weight is exactly 0, only the damping is added
+    _obstacle_forces(
+        pos, np.ascontiguousarray(vel, dtype=float), obst, 0.0, 1.0, float(c), float(r_damping), out
+    )
     return out
 
 
@@ -624,6 +675,7 @@ __all__ = [
     "closing_damping_force",
     "collision_force",
     "limit_acceleration",
+    "obstacle_damping_force",
     "obstacle_force",
     "pair_potential_zero",
     "phi",

@@ -730,6 +730,8 @@ def build(
         speed_max=r.speed_max,
         closing_damping=r.closing_damping,
         r_damping=r.r_damping,
+        obstacle_damping=r.obstacle_damping,
+        r_obstacle_damping=r.r_obstacle_damping,
     )
     obstacles = np.array([_vec(o, d) for o in m.obstacles]).reshape(-1, d)
     _check_start(b, X0, ids, obstacles, set(random_ids))

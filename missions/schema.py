@@ -98,6 +98,16 @@ class ReferenceSpec(_M):
         "groups cross head-on; 0 (default): off, the dissertation's (10.7) only",
     )
     r_damping: float = Field(5.0, gt=0, le=1e4, description="range of closing_damping, m")
+    obstacle_damping: float = Field(
+        0.0,
+        ge=0,
+        le=1e3,
+        description="EXTENSION: anticipatory obstacle term, 1/s: a reference heading for an obstacle "
+        "within r_obstacle_damping is pushed away in proportion to its approach speed "
+        "(refswarm.dynamics.team_reference.obstacle_damping_force), so that it turns early and "
+        "gently enough for a vehicle with actuator limits to follow; 0 (default): off, (10.8) only",
+    )
+    r_obstacle_damping: float = Field(4.0, gt=0, le=1e4, description="range of obstacle_damping, m")
 
 
 class VehicleSpec(_M):

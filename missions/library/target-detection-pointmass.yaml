@@ -8,24 +8,33 @@
 # references are closest; they blend to the target (8 s), with beta/8 inside the pair so both
 # fit within 0.5 m (spec §3.3), report when they are within 0.5 m, and the Master orders them
 # back to the team trajectory (10 s blend).
-# Seed robustness (issue 14; measured with benchmarks/seed_robustness.py): with the
-# investigators' pair spacing lowered over 2 s, target-detection-pointmass failed at half of
-# seeds 1-8 (collisions, 0.35-0.40 m).  Physical cause at seed 3 (and the like): the pair
-# spacing (0.71 m) was reached 2 s after the order, while the pair still manoeuvred 20 m across
-# the cloud (reference separation 0.63-0.68 m, tracking errors 0.15 m at 8-10 s): 0.39 m.  The
-# pair now closes its spacing over the whole 8 s transit (ramp_s = blend_s), tight only near
-# the target: seed 3 keeps 0.65 m; seeds 1, 2, 3, 4, 6, 7 pass.  Not fixed: the start (seed 5:
-# 0.35 m at t = 2 s, seed 8: 0.16 m at 1.6 s with a 0.9 m tracking error): four references
-# converging from up to 3 m ask more than the 8 N vehicles give.  Tried and worse: references limited to 2.5 m/s^2 (the obstacle
-# term (10.8) is capped with the rest: seeds 4, 5, 8 lose the 0.5 m obstacle clearance) and
-# a 1.5 m initial spread (other seeds, 2 and 3, then lose 0.5 m at the start).
-# Seeds 1-32: 21 pass (before: 18); 8 of the 11 failures are the start (t = 1.6-3 s).
+# Seed robustness (issue 14; benchmarks/seed_robustness.py): the investigators close their
+# pair spacing over the whole 8 s transit (ramp_s = blend_s), tight only near the target (with
+# it lowered over 2 s, seed 3 came within 0.39 m at 8.3 s).  With the dissertation's reference
+# alone, 21 of seeds 1-32 passed; the failures were the real vehicles lagging references that
+# asked for more than 8 N gives: at seed 8 vehicle 1's reference, started 2.9 m from the
+# desired point beside obstacle (2.5, -4), accelerated at 4-6 m/s^2, then two references met
+# at 0.67 m and were kicked apart at 26 m/s^2; the vehicles lagged 0.5 and 0.9 m and came
+# within 0.16 m at 1.6 s while their references stayed 1.45 m apart.  Elsewhere a reference
+# grazing an obstacle at 2 m/s was turned at 16 m/s^2 and its vehicle, 0.6 m behind, passed
+# 0.30 m from it (seed 9, 7.6 s).  What the physics needs is a reference that turns early and
+# gently, not a lower limit (an acceleration limit of 2-2.5 m/s^2 caps (10.7)-(10.8) too and
+# cost collisions in the regroup: 3 of seeds 1-16 passed), so the reference gets the
+# anticipatory terms (EXTENSION, reference.* below):
+# * closing_damping 8 1/s within r_damping 2 m: references closing on each other are pushed
+#   apart in proportion to the closing speed before the steep part of (10.7) (with 4 m the
+#   returning investigators were braked into the cloud: 7 of 16 passed);
+# * obstacle_damping 4 1/s within r_obstacle_damping 3 m: the same for a reference heading
+#   for an obstacle (clearance of seed 9: 0.30 -> 0.98 m).
+# Measured: seeds 1-40 all pass (min separation 0.64-0.84 m, obstacle clearance >= 0.65 m,
+# tracking RMS <= 0.05 m).
 name: target-detection-pointmass
 description: detect a target at 20 m, send the two closest, regroup (Sec. 10.3.3), point-mass vehicles
 duration_s: 45
 dt_ref: 0.01
 seed: 7
 observer: 1
+reference: {closing_damping: 8.0, r_damping: 2.0, obstacle_damping: 4.0, r_obstacle_damping: 3.0}
 team:
   kind: pointmass
   perturbation: 0.3

@@ -12,23 +12,17 @@
 # references are closest; they blend to the target (8 s), with beta/8 inside the pair so both
 # fit within 0.5 m (spec §3.3), report when they are within 0.5 m, and the Master orders them
 # back to the team trajectory (10 s blend).
-# Seed robustness (issue 14; measured with benchmarks/seed_robustness.py): with the
-# investigators' pair spacing lowered over 2 s, target-detection-pointmass failed at half of
-# seeds 1-8 (collisions, 0.35-0.40 m).  Physical cause at seed 3 (and the like): the pair
-# spacing (0.71 m) was reached 2 s after the order, while the pair still manoeuvred 20 m across
-# the cloud (reference separation 0.63-0.68 m, tracking errors 0.15 m at 8-10 s): 0.39 m.  The
-# pair now closes its spacing over the whole 8 s transit (ramp_s = blend_s), tight only near
-# the target: seed 3 keeps 0.65 m; seeds 1, 2, 3, 4, 6, 7 pass.  Not fixed: the start (seed 5:
-# 0.35 m at t = 2 s, seed 8: 0.16 m at 1.6 s with a 0.9 m tracking error): four references
-# converging from up to 3 m ask more than the 8 N vehicles give.  Tried and worse: references limited to 2.5 m/s^2 (the obstacle
-# term (10.8) is capped with the rest: seeds 4, 5, 8 lose the 0.5 m obstacle clearance) and
-# a 1.5 m initial spread (other seeds, 2 and 3, then lose 0.5 m at the start).
+# Seed robustness (issue 14): the same reference as target-detection-pointmass.yaml (closing
+# damping 8 1/s within 2 m, obstacle damping 4 1/s within 3 m; see there for why).  Measured with
+# benchmarks/seed_robustness.py: seeds 1-40, 39 pass (before: 5 of 8); seed 8 fails its
+# obstacle clearance.
 name: target-detection-position-only
 description: target detection (Sec. 10.3.3) with point-mass vehicles that measure position only (Ch. 7 observer)
 duration_s: 45
 dt_ref: 0.01
 seed: 7
 observer: 1
+reference: {closing_damping: 8.0, r_damping: 2.0, obstacle_damping: 4.0, r_obstacle_damping: 3.0}
 team:
   kind: pointmass
   perturbation: 0.3

@@ -209,6 +209,21 @@ def obstacle_force(
     return np.einsum("ij,ijk->ik", w, diff)
 
 
+def obstacle_damping_force(
+    pos: np.ndarray, vel: np.ndarray, obstacles: np.ndarray, c: float, r_damping: float
+) -> np.ndarray:
+    """Anticipatory obstacle term (EXTENSION of (10.8)): ``c (1 - d^2/r_d^2)^2 max(-v.u, 0) u``
+    for every obstacle within ``r_d``, ``u`` the unit vector from the obstacle to the reference."""
+    diff = pos[:, None, :] - obstacles[None, :, :]
+    d2 = np.einsum("ijk,ijk->ij", diff, diff)
+    near = d2 < r_damping * r_damping
+    inv = 1.0 / np.sqrt(np.maximum(d2, D_FLOOR * D_FLOOR))
+    s = np.einsum("ik,ijk->ij", vel, diff) * inv
+    u = 1.0 - d2 * (1.0 / (r_damping * r_damping))
+    w = (c * (u * u)) * np.maximum(-s, 0.0) * near
+    return np.einsum("ij,ijk->ik", w * inv, diff)
+
+
 def team_acceleration(
     X: np.ndarray,
     desired: tuple[np.ndarray, np.ndarray, np.ndarray],
@@ -237,6 +252,10 @@ def team_acceleration(
         fo = obstacle_force(pos, obstacles, params.gamma, params.r_obstacle)
         if fo is not None:  # skipping "+ 0.0" changes no bit (except -0.0 -> +0.0)
             acc = acc + fo
+        if params.obstacle_damping > 0.0:
+            acc = acc + obstacle_damping_force(
+                pos, vel, obstacles, params.obstacle_damping, params.r_obstacle_damping
+            )
     if params.accel_max is not None:
         acc = limit_acceleration(acc, vel, params.accel_max, params.speed_max)
     return acc

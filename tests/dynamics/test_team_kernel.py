@@ -11,6 +11,7 @@ from refswarm.dynamics.team_reference import (
     ReferenceParameters,
     closing_damping_force,
     limit_acceleration,
+    obstacle_damping_force,
     obstacle_force,
     team_acceleration,
 )
@@ -38,6 +39,8 @@ def random_team(rng, n: int, dim: int, limits: bool, damping: bool, n_obst: int)
         speed_max=4.0 if limits else None,
         closing_damping=8.0 if damping else 0.0,
         r_damping=4.0,
+        obstacle_damping=4.0 if damping else 0.0,
+        r_obstacle_damping=3.0,
     )
     spread = 0.9 * n ** (1.0 / dim)
     X = np.zeros((n, 2 * dim))
@@ -81,6 +84,10 @@ def test_compiled_acceleration_equals_the_numpy_oracle(n, dim, limits, damping, 
             assert np.all(got == 0.0)
         else:
             close(got, fo)
+        close(
+            obstacle_damping_force(pos, vel, obst, 4.0, 3.0),
+            oracle.obstacle_damping_force(pos, vel, obst, 4.0, 3.0),
+        )
 
 
 def _plan(rng, n, dim, limits, damping, n_obst) -> TeamPlan:

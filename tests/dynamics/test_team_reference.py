@@ -190,3 +190,17 @@ def test_closing_damping_is_antisymmetric_and_acts_only_on_closing_pairs():
         two, np.array([[-1.0, 0.0], [1.0, 0.0]]), 8.0, 4.0, mask[:2, :2]
     )
     assert np.all(opening == 0.0)
+
+
+def test_obstacle_damping_acts_only_on_a_reference_heading_for_the_obstacle():
+    from refswarm.dynamics.team_reference import obstacle_damping_force
+
+    obst = np.array([[0.0, 0.0]])
+    pos = np.array([[2.0, 0.0], [-1.0, 0.0], [0.0, 5.0]])
+    # heading in at 2 m/s from 2 m, range 4 m: 8 * (1 - 4/16)^2 * 2 = 9 m/s^2 outward;
+    # moving away; out of range
+    vel = np.array([[-2.0, 0.0], [-1.0, 0.0], [0.0, -3.0]])
+    f = obstacle_damping_force(pos, vel, obst, 8.0, 4.0)
+    np.testing.assert_allclose(f, [[9.0, 0.0], [0.0, 0.0], [0.0, 0.0]], rtol=1e-12)
+    # sliding past (velocity normal to the radius): untouched
+    assert np.all(obstacle_damping_force(pos[:1], np.array([[0.0, 2.0]]), obst, 8.0, 4.0) == 0)

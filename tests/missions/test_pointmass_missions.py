@@ -9,7 +9,7 @@ from tests.missions.conftest import run_bundled
 POINTMASS_RMS = {
     "formation-delay-pointmass": 0.0089,
     "collision-one-group-pointmass": 0.018,
-    "target-detection-pointmass": 0.034,
+    "target-detection-pointmass": 0.017,  # 0.034 before closing/obstacle damping (issue 14)
 }
 
 
