@@ -29,11 +29,11 @@
 #   own peak speed over the ~20 m is 1.875 x 20 / T: 2.7 m/s instead of 4.7 m/s), and closes
 #   its spacing over 8 s instead of 2 s, i.e. on the way rather than inside the cloud;
 # * the team placed within 1.5 m of its first desired point (team.initial, 3 m by default).
-# Measured after: seeds 1, 3, 5, 8 and the bundled 7 pass; 2 (0.47 m at t = 1.9 s) and 4
-# (obstacle clearance) do not; seeds 1-15: 11 pass (before: 6).  What remains is mostly the start: the vehicles start level
-# while the references converge, a 0.2-0.4 m lag in the first 2 s; a reference that starts with zero
-# acceleration (jerk-limited start) would be the next step.  (Tried and worse: 1.3 m initial
-# spacing and a 14 s regroup; closing damping, which pushed the pair into the obstacles.)
+# Measured after: seeds 1-15, 11 pass (before: 6); what remained was the vehicles lagging
+# references that turned sharply (the start, obstacle passes).  The references now also get the
+# anticipatory terms of target-detection-pointmass.yaml (closing damping 8 1/s within 2 m,
+# obstacle damping 4 1/s within 3 m), so they part and turn early and gently: seeds 1-15 all
+# pass (min separation >= 0.63 m, obstacle clearance >= 0.87 m, tracking RMS about 0.06 m).
 # Section 10.3.3, Figures 10.5-10.6 (see target-detection.yaml for the scenario).
 name: target-detection-quadrotor
 description: detect a target at 20 m, send the two closest, regroup (Sec. 10.3.3), quadrotors at 10 m
@@ -41,7 +41,8 @@ duration_s: 45
 dt_ref: 0.01
 seed: 7
 observer: 1
-reference: {accel_max: 3.0, speed_max: 5.0, beta: 2.41}
+reference: {accel_max: 3.0, speed_max: 5.0, beta: 2.41, closing_damping: 8.0, r_damping: 2.0,
+            obstacle_damping: 4.0, r_obstacle_damping: 3.0}
 team:
   kind: quadrotor
   perturbation: 0.2

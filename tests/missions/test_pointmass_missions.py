@@ -125,17 +125,13 @@ def test_quadrotor_target_detection_passes():
     assert canon_acc == [3.0] * 4
 
 
-def test_quadrotor_target_detection_separation_depends_on_the_seed():
-    """FINDING (kept as a test): the start still depends on the seed.  Over the first 2.5 s
-    seeds 1-4 keep 0.60, 0.47, 0.65 and 0.70 m (the old mission, 3 m spread and 1 m spacing:
-    0.46, 0.75, 0.48, 0.49): the vehicles start level while the references converge, and
-    seed 2's mass/inertia errors and positions still cost 0.47 m at t = 1.9 s.
-    """
+def test_quadrotor_target_detection_start_keeps_the_separation_at_every_seed_tried():
+    """Over the first 2.5 s seeds 1-4 kept 0.60, 0.47, 0.65 and 0.70 m before the references
+    had closing and obstacle damping (seed 2: 0.47 m at t = 1.9 s, the vehicles lagging
+    references that converged sharply); with them every one keeps 0.5 m."""
     seps = []
     for seed in (1, 2, 3, 4):
         sc, _, _ = run_bundled("target-detection-quadrotor", Overrides(seed=seed, duration_s=2.5))
         assert sc["metrics"]["saturation_violations"] == 0
         seps.append(sc["metrics"]["min_separation_m"])
-    fraction = sum(s >= 0.5 for s in seps) / len(seps)
-    assert fraction >= 0.75, seps  # the fraction, not one chosen seed (old mission: 0.25)
-    assert min(seps) > 0.4, seps  # none of these four comes near a collision (0.47 m)
+    assert min(seps) >= 0.5, seps
