@@ -8,8 +8,10 @@ binary (``struct``); the tag is HMAC-SHA256 over the whole message, truncated to
 
 Layouts (bytes):
 
-* Decision ``D``: kind 1 | run 4 | issuer 1 | seq 2 | task 1 | tick 4 | ref 1 | payload | tag 8
-* Report ``R``:   kind 1 | run 4 | issuer 1 | seq 2 | event 1 | tick 4 | ref 1 | payload | tag 8
+* Decision ``D``: kind 1 | issuer 1 | seq 2 | task 1 | tick 4 | ref 1 | payload | tag 8
+* Report ``R``:   kind 1 | issuer 1 | seq 2 | event 1 | tick 4 | ref 1 | payload | tag 8
+  (the run id is not sent but authenticated, as in ack sets: 4 bytes less on every decision,
+  report and repair copy, docs/reliable-delivery.md)
 * Ack ``A``:      kind 1 | run 4 | sender 1 | issuer 1 | msg kind 1 | seq 2 | tag 8
 * Checksum ``C``: kind 1 | run 4 | issuer 1 | tick 4 | digest 8 | tag 8
 * Ack set ``K`` (aggregated acknowledgement, docs/reliable-delivery.md): kind 1 | sender 1 |
@@ -17,7 +19,7 @@ Layouts (bytes):
   run id is not sent but authenticated (the tag covers run 4 + the message)
 * Repair ``P`` (a copy addressed to the vehicles that have not acknowledged): kind 1 |
   copy's send tick mod 2^16 2 | count 1 | addressee ids (1 each) | the original message
-  without its tag | tag 8 (over the whole repair)
+  without its tag | tag 8 (over run 4 + the whole repair)
 * State ``S`` (the 10 Hz position broadcast of the bandwidth baseline, never sent):
   kind 1 | run 4 | issuer 1 | tick 4 | position, velocity (dim float32 each) | tag 8
 
@@ -25,7 +27,7 @@ Payload: ``flags 1`` (bit 0-1: point dimension 0/2/3; bit 7: a route follows) ``
 float32) | count 1 | vehicle ids (1 each)`` and, with bit 7, a waypoint :class:`Route`:
 ``count 1 | dim 1 | count x (waypoint dim float32 | hold 2 (0.1 s) | speed 2 (cm/s))``, 16 bytes
 a waypoint in 3-D (12 in 2-D), at most :data:`MAX_ROUTE` waypoints (a 10-waypoint route is a
-186-byte decision, as much as 4.4 of the baseline's 42-byte 3-D position broadcasts).
+182-byte decision, as much as 4.3 of the baseline's 42-byte 3-D position broadcasts).
 
 The tick is a uint32 (at 100 Hz that is 497 days; the spec's int64 is not needed).  Points are rounded to float32 *when the message is built*, so the issuer applies
 exactly the bits every receiver decodes.
@@ -62,7 +64,9 @@ EVENT_NAMES = {
     EVENT_VEHICLE_LOST: "vehicle_lost",
 }
 
-_HEAD = struct.Struct("<BIBHBIB")  # kind, run, issuer, seq, task/event, tick, ref
+_HEAD = struct.Struct("<BBHBIB")  # kind, issuer, seq, task/event, tick, ref (run: in the tag)
+#: kinds whose run id is authenticated (in the tag) but not sent
+_RUN_IN_TAG = frozenset((ord("K"), ord("D"), ord("R"), ord("P")))
 _ACK = struct.Struct("<BIBBBH")
 _CHECK = struct.Struct("<BIBI8s")
 _STATE_HEAD = struct.Struct("<BIBI")
@@ -308,11 +312,11 @@ class Codec:
         """Binary form of a :class:`Decision`, :class:`Report`, :class:`Ack` or :class:`Checksum`."""
         if isinstance(msg, Decision):
             body = _HEAD.pack(
-                KIND_DECISION, self.run, msg.issuer, msg.seq, msg.task, msg.tick, msg.ref
+                KIND_DECISION, msg.issuer, msg.seq, msg.task, msg.tick, msg.ref
             ) + _payload(msg.point, msg.vehicles, msg.route)
         elif isinstance(msg, Report):
             body = _HEAD.pack(
-                KIND_REPORT, self.run, msg.issuer, msg.seq, msg.event, msg.tick, msg.ref
+                KIND_REPORT, msg.issuer, msg.seq, msg.event, msg.tick, msg.ref
             ) + _payload(msg.point, msg.vehicles)
         elif isinstance(msg, Ack):
             body = _ACK.pack(KIND_ACK, self.run, msg.sender, msg.issuer, msg.kind, msg.seq)
@@ -324,7 +328,6 @@ class Codec:
             body = _ACKSET_HEAD.pack(
                 KIND_ACKSET, msg.sender, msg.tick & 0xFFFF, len(msg.entries)
             ) + b"".join(_ACK_ENTRY.pack(*e) for e in msg.entries)
-            return body + self._tag(struct.pack("<I", self.run) + body)
         elif isinstance(msg, Repair):
             if not 0 < len(msg.to) <= 255:
                 raise MessageError("a repair names 1 to 255 addressees")
@@ -336,6 +339,8 @@ class Codec:
             )
         else:
             raise MessageError(f"cannot encode {type(msg).__name__}")
+        if body[0] in _RUN_IN_TAG:
+            return body + self._tag(struct.pack("<I", self.run) + body)
         return body + self._tag(body)
 
     def decode(self, data: bytes):
@@ -345,7 +350,7 @@ class Codec:
         body, tag = bytes(data[:-TAG_BYTES]), bytes(data[-TAG_BYTES:])
 
         def check() -> None:
-            signed = struct.pack("<I", self.run) + body if body[0] == KIND_ACKSET else body
+            signed = struct.pack("<I", self.run) + body if body[0] in _RUN_IN_TAG else body
             if not hmac.compare_digest(tag, self._tag(signed)):
                 raise AuthenticationError("authentication tag mismatch")
 
@@ -367,7 +372,8 @@ class Codec:
             if kind in (KIND_DECISION, KIND_REPORT):
                 if len(body) < _HEAD.size:
                     raise MessageError("header truncated")
-                _, run, issuer, seq, what, tick, ref = _HEAD.unpack_from(body)
+                _, issuer, seq, what, tick, ref = _HEAD.unpack_from(body)
+                run = self.run  # authenticated by the tag (check)
                 rest = body[_HEAD.size :]
             elif kind == KIND_ACK:
                 if len(body) != _ACK.size:

@@ -43,8 +43,9 @@ def test_roundtrip(msg):
 
 def test_sizes_and_tag_length():
     assert TAG_BYTES * 8 >= 64
-    assert len(CODEC.encode(Decision(1, 1, 2, 1500))) == 24
-    assert len(CODEC.encode(Decision(1, 1, 2, 405, point=(8.0, -27.0), vehicles=(3, 2)))) == 34
+    # the run id is authenticated, not sent (24 and 34 bytes when it was)
+    assert len(CODEC.encode(Decision(1, 1, 2, 1500))) == 20
+    assert len(CODEC.encode(Decision(1, 1, 2, 405, point=(8.0, -27.0), vehicles=(3, 2)))) == 30
     assert len(CODEC.encode(Ack(2, 1, ord("D"), 1))) == 18
     assert state_message_size(2) == 34
 
@@ -109,9 +110,9 @@ def test_route_decision_roundtrip_size_and_quantisation():
     data = CODEC.encode(dec)
     assert CODEC.decode(data) == dec
     # header 14 + flags, count 2 + route head 2 + 16 per 3-D waypoint + tag 8
-    assert len(data) == 14 + 2 + 2 + 3 * 16 + TAG_BYTES
+    assert len(data) == 10 + 2 + 2 + 3 * 16 + TAG_BYTES
     r2 = Route(((0.1, 1 / 3),), (1.04,), (1.234,))  # 2-D: 12 bytes a waypoint
-    assert len(CODEC.encode(Decision(1, 1, 0, 5, route=r2))) == 14 + 2 + 2 + 12 + TAG_BYTES
+    assert len(CODEC.encode(Decision(1, 1, 0, 5, route=r2))) == 10 + 2 + 2 + 12 + TAG_BYTES
     # what the issuer applies is what every receiver decodes: float32, 0.1 s, 1 cm/s
     assert r2.points == ((float(np.float32(0.1)), float(np.float32(1 / 3))),)
     assert r2.holds == (1.0,) and r2.speeds == (1.23,)
@@ -138,14 +139,14 @@ def test_routes_that_cannot_be_sent_are_refused(points, holds, speeds):
 
 
 def _signed(body: bytes) -> bytes:
-    """An authentic message (the run's key) with an arbitrary body."""
-    return body + CODEC._tag(body)
+    """An authentic decision (the run's key and id) with an arbitrary body."""
+    return body + CODEC._tag(struct.pack("<I", CODEC.run) + body)
 
 
 def _route_bodies() -> list[bytes]:
     """Authentic decisions whose route part is malformed, one way each."""
     good = CODEC.encode(Decision(1, 5, 0, 100, route=ROUTE))[:-TAG_BYTES]
-    head = 14 + 2  # message header, flags, vehicle count
+    head = 10 + 2  # message header, flags, vehicle count
     route = good[head:]
     wp = 16
     nan = struct.pack("<3f", float("nan"), 0.0, 0.0) + route[2 + 12 : 2 + wp]

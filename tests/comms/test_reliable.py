@@ -30,7 +30,7 @@ def test_lossless_one_copy_and_one_ack_each():
     got = _run(bus, chans, 300)
     assert all(len(got[i]) == 1 for i in (2, 3, 4))
     assert chans[0].counters.retransmissions == 0 and chans[0].unacknowledged == 0
-    assert bus.stats.messages == 1 + 3 and bus.stats.bytes == 24 + 3 * 17  # ack sets of 17 B
+    assert bus.stats.messages == 1 + 3 and bus.stats.bytes == 20 + 3 * 17  # ack sets of 17 B
 
 
 def test_forty_percent_loss_still_delivers_everything_once():
