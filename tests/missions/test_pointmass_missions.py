@@ -35,6 +35,7 @@ def _two_groups_pointmass_unlimited(duration_s: float):
     mission, lines, _ = load(LIBRARY / "collision-two-groups-pointmass.yaml")
     mission.reference.accel_max = None
     mission.reference.closing_damping = 0.0
+    mission.reference.obstacle_damping = 0.0
     for v in mission.team.vehicles:
         v.velocity = None  # the default: the desired velocity
     result = run(build(mission, lines, "unlimited", Overrides(duration_s=duration_s)))
@@ -65,16 +66,17 @@ def test_two_groups_pointmass_finding():
     assert acc.max() > 20.0  # what the references ask (measured 40-90 m/s^2)
 
 
-def test_two_groups_pointmass_limited_reference_passes():
-    """The references limited to the point mass (accel_max 2 m/s^2, closing damping, start
-    at rest): the bundled mission passes its unchanged criteria."""
+def test_two_groups_pointmass_damped_reference_passes():
+    """The references with closing and obstacle damping (start at rest): the bundled mission
+    passes its unchanged criteria, and the references ask a few m/s^2 at the crossings, not
+    the 40-90 m/s^2 of (10.7) alone."""
     sc, _, result = run_bundled("collision-two-groups-pointmass")
     failed = {k: c for k, c in sc["criteria"].items() if not c["passed"]}
     assert sc["passed"], failed
     m = sc["metrics"]
     assert m["saturation_violations"] == 0
-    assert m["tracking_rms_m"] <= 0.05  # measured 0.016: the limited reference is flyable
-    assert m["min_separation_m"] >= 0.8  # measured 0.91
+    assert m["tracking_rms_m"] <= 0.05  # measured 0.022: the damped reference is flyable
+    assert m["min_separation_m"] >= 0.8  # measured 0.95
     import numpy as np
 
     from refswarm.missions.scoring import canonical
@@ -82,7 +84,22 @@ def test_two_groups_pointmass_limited_reference_passes():
     canon, _ = canonical(result)
     hist = canon._hist[: result.scenario.n_ticks + 1]
     acc = np.linalg.norm(np.diff(hist[:, :, 2:], axis=0), axis=-1) / 0.01
-    assert acc.max() < 2.0 + 1e-6
+    assert acc.max() < 10.0  # measured 5.95 m/s^2
+
+
+@pytest.mark.parametrize(("seed", "duration_s"), [(1, None), (7, 12.0)])
+def test_two_groups_pointmass_passes_at_seeds_the_limited_reference_failed(seed, duration_s):
+    """With accel_max 2 m/s^2 (which capped (10.8) too) seed 1 ended 2.508 m from its desired
+    point and at seed 7 the crowd at the x = 10 m crossing pressed a reference to 0.30 m of
+    obstacle (10, 3) at 9.9 s."""
+    sc, _, _ = run_bundled(
+        "collision-two-groups-pointmass", Overrides(seed=seed, duration_s=duration_s)
+    )
+    m = sc["metrics"]
+    assert m["min_obstacle_clearance_m"] >= 0.5 and m["min_separation_m"] >= 0.5
+    if duration_s is None:  # the final offset is the end of the mission's own 30 s
+        failed = {k: c for k, c in sc["criteria"].items() if not c["passed"]}
+        assert not failed, failed
 
 
 def test_two_groups_limited_reference_finding():
