@@ -48,6 +48,16 @@ def test_bandwidth_saving_at_least_100x_under_20pct_loss():
     assert m["bandwidth_saving"] >= 100, m["comm_bytes"]
 
 
+@pytest.mark.parametrize("seed", [2, 4])
+def test_bandwidth_saving_100x_under_20pct_loss_at_seeds_that_fell_short(seed):
+    """Seeds 2 and 4 saved 97.8x and 94.3x (626 and 649 B) while decisions, reports and
+    repair copies sent the run id (4 B each) that the tag authenticates anyway."""
+    sc, _ = _run("target-detection", seed=seed, delay_s=1.0, loss="0.2")
+    m = sc["metrics"]
+    assert m["decisions_undelivered"] == 0
+    assert m["bandwidth_saving"] >= 100, m["comm_bytes"]
+
+
 def test_bandwidth_saving_at_least_40x_under_50pct_loss():
     sc, _ = _run("target-detection", seed=301, delay_s=1.0, loss="0.5")
     m = sc["metrics"]
