@@ -17,7 +17,10 @@ acknowledged it yet, so the others neither act on it nor answer it
 
 A receiver acknowledges every new message it received in a tick with ONE
 :class:`refswarm.comms.messages.AckSet` (aggregated), stamped with its tick; the entry of a
-repeated ack carries the :data:`REACK` flag.  A duplicate is
+repeated ack carries the :data:`REACK` flag, and an entry whose seq is at or below the
+receiver's contiguous watermark for that issuer (it holds every message of the issuer from
+seq 1 on) carries the :data:`CUMULATIVE` flag: it also acknowledges every earlier message of
+that issuer, so one ack that gets through settles the earlier ones whose acks were lost.  A duplicate is
 answered only when it is a repair addressed to the receiver and sent after the receiver's
 last ack could have reached the issuer (copy tick - last ack tick >= the copy's own one-way
 latency): that copy proves the ack was lost.  Unaddressed and plain duplicates are silent.
@@ -53,6 +56,9 @@ from refswarm.comms.transport import Endpoint, Presence
 LEAD_MISS = 0.02
 #: Flag on an ack-set entry's kind byte: a repeated ack (the first one was lost).
 REACK = 0x80
+#: Flag on an ack-set entry's kind byte: the sender holds every message of that issuer up to
+#: this seq (cumulative; bit 5 is clear in both message kinds, "D" and "R").
+CUMULATIVE = 0x20
 #: Prior of the loss estimate: Beta(1, 4) (mean 0.2) before any copy's fate is known.
 LOSS_PRIOR = (1.0, 4.0)
 
@@ -173,6 +179,8 @@ class ReliableChannel:
         self._pending: dict[tuple[int, int, int], _Pending] = {}
         self._seen: dict[tuple[int, int, int], int] = {}  # key -> tick of my last ack
         self._acks: list[tuple[int, int, int]] = []
+        self._watermark: dict[int, int] = {}  # issuer -> every seq up to it held
+        self._above: dict[int, set[int]] = {}  # issuer -> seqs held above the watermark
         self._reacks: set[tuple[int, int, int]] = set()
         self.estimator = LatencyEstimator(miss=lead_miss)
         self.overheard: list[Report] = []  # reports to another decision maker, heard anyway
@@ -320,6 +328,7 @@ class ReliableChannel:
             copy_tick = None
             if isinstance(msg, Repair):
                 if self.me not in msg.to:
+                    self._hold(msg.inner.issuer, msg.inner.seq)
                     continue  # a copy for the vehicles that have not acknowledged
                 copy_tick = unwrap16(msg.tick, tick)
                 self.estimator.add_latency(tick - copy_tick)
@@ -327,6 +336,7 @@ class ReliableChannel:
             if msg.issuer == self.me:
                 continue
             kind = KIND_DECISION if isinstance(msg, Decision) else KIND_REPORT
+            self._hold(msg.issuer, msg.seq)
             if kind == KIND_REPORT and (msg.vehicles and self.me not in msg.vehicles):
                 if msg.key not in self._overheard:  # addressed to another decision maker
                     self._overheard.add(msg.key)
@@ -353,7 +363,12 @@ class ReliableChannel:
         for issuer, flagged, seq in msg.entries:
             if issuer != self.me:
                 continue
-            p = self._pending.get((flagged & ~REACK, issuer, seq))
+            if flagged & CUMULATIVE:
+                for key, q in self._pending.items():
+                    if key[2] < seq and msg.sender not in q.acked:
+                        q.acked.add(msg.sender)  # held: its own ack was lost
+                        q.waiting.discard(msg.sender)
+            p = self._pending.get((flagged & ~(REACK | CUMULATIVE), issuer, seq))
             if p is None or msg.sender in p.acked:
                 continue
             p.acked.add(msg.sender)
@@ -363,6 +378,18 @@ class ReliableChannel:
             could = [s for s in p.copies if s + self.estimator.min_latency <= sent]
             if could:
                 self.estimator.add_outcome(len(could) - 1, len(could))
+
+    def _hold(self, issuer: int, seq: int) -> None:
+        """Record that I hold message ``seq`` of ``issuer`` (for the cumulative flag)."""
+        w = self._watermark.get(issuer, 0)
+        if seq <= w:
+            return
+        above = self._above.setdefault(issuer, set())
+        above.add(seq)
+        while w + 1 in above:
+            w += 1
+            above.discard(w)
+        self._watermark[issuer] = w
 
     def _ack(self, key: tuple[int, int, int], tick: int, again: bool = False) -> None:
         if key not in self._acks:
@@ -375,7 +402,13 @@ class ReliableChannel:
         if not self._acks:
             return
         entries = tuple(
-            (issuer, kind | (REACK if (kind, issuer, seq) in self._reacks else 0), seq)
+            (
+                issuer,
+                kind
+                | (REACK if (kind, issuer, seq) in self._reacks else 0)
+                | (CUMULATIVE if seq <= self._watermark.get(issuer, 0) else 0),
+                seq,
+            )
             for kind, issuer, seq in self._acks[:255]
         )
         self._acks = self._acks[255:]
@@ -386,4 +419,4 @@ class ReliableChannel:
             self._flush_acks(tick)
 
 
-__all__ = ["ChannelCounters", "LatencyEstimator", "ReliableChannel"]
+__all__ = ["CUMULATIVE", "REACK", "ChannelCounters", "LatencyEstimator", "ReliableChannel"]

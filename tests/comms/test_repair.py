@@ -106,3 +106,29 @@ def test_parse_loss_forms_and_errors():
             assert "bad loss" in str(exc)
         else:
             raise AssertionError(bad)
+
+
+def test_a_cumulative_ack_settles_an_earlier_message_whose_acks_were_lost():
+    """3 -> 1 is cut for 1.6 s: vehicle 3's ack of decision A (0.5 s) and its repeated ack of
+    A's first repair (1.5 s) are lost.  Its ack of decision B (sent at 1.2 s, acked at 1.7 s)
+    carries the cumulative flag (it holds every message of issuer 1 up to B), so the issuer
+    stops repairing A at 2.2 s; before, A was repaired again at 3.0 s and acked at 4.0 s."""
+    cut = Cut(0.0, 1.6, frozenset({3}), frozenset({1}), one_way=True)
+    bus, codec, chans = _team(LinkParameters(0.5), cuts=(cut,))
+    sent = []
+    orig = bus._publish
+
+    def spy(src, data, tick):
+        sent.append((tick, src, codec.decode(data)))
+        orig(src, data, tick)
+
+    bus._publish = spy
+    a = Decision(1, chans[0].next_seq(), 2, 0)
+    chans[0].send(a, 0)
+    first = _run(chans, 120)
+    chans[0].send(Decision(1, chans[0].next_seq(), 3, 120), 120)
+    got = _run(chans, 130, t0=120)
+    assert [len(first[i]) + len(got[i]) for i in (2, 3, 4)] == [2, 2, 2]
+    assert chans[0].unacknowledged == 0  # at 2.5 s (old: A still waiting for vehicle 3)
+    repairs_of_a = [t for t, s, m in sent if isinstance(m, Repair) and m.inner == a]
+    assert repairs_of_a == [100]

@@ -48,10 +48,12 @@ def test_bandwidth_saving_at_least_100x_under_20pct_loss():
     assert m["bandwidth_saving"] >= 100, m["comm_bytes"]
 
 
-@pytest.mark.parametrize("seed", [2, 4])
+@pytest.mark.parametrize("seed", [2, 4, 12])
 def test_bandwidth_saving_100x_under_20pct_loss_at_seeds_that_fell_short(seed):
     """Seeds 2 and 4 saved 97.8x and 94.3x (626 and 649 B) while decisions, reports and
-    repair copies sent the run id (4 B each) that the tag authenticates anyway."""
+    repair copies sent the run id (4 B each) that the tag authenticates anyway; seed 12 saved
+    95.0x (644 B) without cumulative acks: vehicle 4's acks of the investigate order were lost
+    and it was repaired to vehicle 4 for 20 s after vehicle 4 had acknowledged the regroup."""
     sc, _ = _run("target-detection", seed=seed, delay_s=1.0, loss="0.2")
     m = sc["metrics"]
     assert m["decisions_undelivered"] == 0
