@@ -5,11 +5,19 @@
 # Section 10.3.2 (b1), Figure 10.4 "One group": 4 vehicles on a sinusoid (A = 8 m, period
 # 20 s, 1 m/s along x) through six point obstacles (spec §3.2 layout).  No decisions, so the
 # team sends nothing at all: collision and obstacle avoidance come from (10.7)-(10.8).
+# Seed robustness (issue 14, benchmarks/seed_robustness.py): with the dissertation's reference
+# alone 27 of seeds 1-40 passed; the 13 failures were collisions (seed 7: 0.35 m at 13.2 s,
+# vehicles lagging references that (10.7)-(10.8) turned sharply in the cloud's passes between
+# the obstacles).  The references get the anticipatory terms of target-detection-pointmass.yaml
+# (closing damping 8 1/s within 2 m, obstacle damping 4 1/s within 3 m): seeds 1-40 all pass
+# (min separation 0.79-0.87 m, obstacle clearance >= 1.07 m, tracking RMS <= 0.037 m, final
+# offset <= 1.15 m).
 name: collision-one-group-pointmass
 description: 4 vehicles on a sinusoid through obstacles, no messages (Sec. 10.3.2, b1), point-mass vehicles
 duration_s: 30
 dt_ref: 0.01
 seed: 3
+reference: {closing_damping: 8.0, r_damping: 2.0, obstacle_damping: 4.0, r_obstacle_damping: 3.0}
 team:
   kind: pointmass
   perturbation: 0.3

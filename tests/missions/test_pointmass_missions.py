@@ -8,7 +8,7 @@ from tests.missions.conftest import run_bundled
 #: tracking RMS measured on the bundled runs (the bound is 2x: a change that doubles it fails)
 POINTMASS_RMS = {
     "formation-delay-pointmass": 0.0089,
-    "collision-one-group-pointmass": 0.018,
+    "collision-one-group-pointmass": 0.0077,  # 0.018 before closing/obstacle damping
     "target-detection-pointmass": 0.017,  # 0.034 before closing/obstacle damping (issue 14)
 }
 
@@ -152,3 +152,12 @@ def test_quadrotor_target_detection_start_keeps_the_separation_at_every_seed_tri
         assert sc["metrics"]["saturation_violations"] == 0
         seps.append(sc["metrics"]["min_separation_m"])
     assert min(seps) >= 0.5, seps
+
+
+def test_one_group_pointmass_keeps_its_separation_at_a_seed_that_collided():
+    """With the dissertation's reference alone seed 7 came within 0.35 m at t = 13.2 s (13 of
+    seeds 1-40 collided); with closing and obstacle damping it keeps 0.79 m."""
+    sc, _, _ = run_bundled("collision-one-group-pointmass", Overrides(seed=7, duration_s=14.0))
+    m = sc["metrics"]
+    assert m["saturation_violations"] == 0 and m["collisions"] == 0
+    assert m["min_separation_m"] >= 0.5 and m["min_obstacle_clearance_m"] >= 0.5
