@@ -32,7 +32,7 @@
 # Measured after: seeds 1-15, 11 pass (before: 6); what remained was the vehicles lagging
 # references that turned sharply (the start, obstacle passes).  The references now also get the
 # anticipatory terms of target-detection-pointmass.yaml (closing damping 8 1/s within 2 m,
-# obstacle damping 4 1/s within 3 m), so they part and turn early and gently: seeds 1-15 all
+# obstacle damping 4 1/s within 3 m), so they part and turn early and gently: seeds 1-40 all
 # pass (min separation >= 0.63 m, obstacle clearance >= 0.87 m, tracking RMS about 0.06 m).
 # Section 10.3.3, Figures 10.5-10.6 (see target-detection.yaml for the scenario).
 name: target-detection-quadrotor
