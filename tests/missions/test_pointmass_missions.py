@@ -8,8 +8,8 @@ from tests.missions.conftest import run_bundled
 #: tracking RMS measured on the bundled runs (the bound is 2x: a change that doubles it fails)
 POINTMASS_RMS = {
     "formation-delay-pointmass": 0.0089,
-    "collision-one-group-pointmass": 0.018,
-    "target-detection-pointmass": 0.034,
+    "collision-one-group-pointmass": 0.0077,  # 0.018 before closing/obstacle damping
+    "target-detection-pointmass": 0.017,  # 0.034 before closing/obstacle damping (issue 14)
 }
 
 
@@ -35,6 +35,7 @@ def _two_groups_pointmass_unlimited(duration_s: float):
     mission, lines, _ = load(LIBRARY / "collision-two-groups-pointmass.yaml")
     mission.reference.accel_max = None
     mission.reference.closing_damping = 0.0
+    mission.reference.obstacle_damping = 0.0
     for v in mission.team.vehicles:
         v.velocity = None  # the default: the desired velocity
     result = run(build(mission, lines, "unlimited", Overrides(duration_s=duration_s)))
@@ -65,16 +66,17 @@ def test_two_groups_pointmass_finding():
     assert acc.max() > 20.0  # what the references ask (measured 40-90 m/s^2)
 
 
-def test_two_groups_pointmass_limited_reference_passes():
-    """The references limited to the point mass (accel_max 2 m/s^2, closing damping, start
-    at rest): the bundled mission passes its unchanged criteria."""
+def test_two_groups_pointmass_damped_reference_passes():
+    """The references with closing and obstacle damping (start at rest): the bundled mission
+    passes its unchanged criteria, and the references ask a few m/s^2 at the crossings, not
+    the 40-90 m/s^2 of (10.7) alone."""
     sc, _, result = run_bundled("collision-two-groups-pointmass")
     failed = {k: c for k, c in sc["criteria"].items() if not c["passed"]}
     assert sc["passed"], failed
     m = sc["metrics"]
     assert m["saturation_violations"] == 0
-    assert m["tracking_rms_m"] <= 0.05  # measured 0.016: the limited reference is flyable
-    assert m["min_separation_m"] >= 0.8  # measured 0.91
+    assert m["tracking_rms_m"] <= 0.05  # measured 0.022: the damped reference is flyable
+    assert m["min_separation_m"] >= 0.8  # measured 0.95
     import numpy as np
 
     from refswarm.missions.scoring import canonical
@@ -82,7 +84,22 @@ def test_two_groups_pointmass_limited_reference_passes():
     canon, _ = canonical(result)
     hist = canon._hist[: result.scenario.n_ticks + 1]
     acc = np.linalg.norm(np.diff(hist[:, :, 2:], axis=0), axis=-1) / 0.01
-    assert acc.max() < 2.0 + 1e-6
+    assert acc.max() < 10.0  # measured 5.95 m/s^2
+
+
+@pytest.mark.parametrize(("seed", "duration_s"), [(1, None), (7, 12.0)])
+def test_two_groups_pointmass_passes_at_seeds_the_limited_reference_failed(seed, duration_s):
+    """With accel_max 2 m/s^2 (which capped (10.8) too) seed 1 ended 2.508 m from its desired
+    point and at seed 7 the crowd at the x = 10 m crossing pressed a reference to 0.30 m of
+    obstacle (10, 3) at 9.9 s."""
+    sc, _, _ = run_bundled(
+        "collision-two-groups-pointmass", Overrides(seed=seed, duration_s=duration_s)
+    )
+    m = sc["metrics"]
+    assert m["min_obstacle_clearance_m"] >= 0.5 and m["min_separation_m"] >= 0.5
+    if duration_s is None:  # the final offset is the end of the mission's own 30 s
+        failed = {k: c for k, c in sc["criteria"].items() if not c["passed"]}
+        assert not failed, failed
 
 
 def test_two_groups_limited_reference_finding():
@@ -125,17 +142,22 @@ def test_quadrotor_target_detection_passes():
     assert canon_acc == [3.0] * 4
 
 
-def test_quadrotor_target_detection_separation_depends_on_the_seed():
-    """FINDING (kept as a test): the start still depends on the seed.  Over the first 2.5 s
-    seeds 1-4 keep 0.60, 0.47, 0.65 and 0.70 m (the old mission, 3 m spread and 1 m spacing:
-    0.46, 0.75, 0.48, 0.49): the vehicles start level while the references converge, and
-    seed 2's mass/inertia errors and positions still cost 0.47 m at t = 1.9 s.
-    """
+def test_quadrotor_target_detection_start_keeps_the_separation_at_every_seed_tried():
+    """Over the first 2.5 s seeds 1-4 kept 0.60, 0.47, 0.65 and 0.70 m before the references
+    had closing and obstacle damping (seed 2: 0.47 m at t = 1.9 s, the vehicles lagging
+    references that converged sharply); with them every one keeps 0.5 m."""
     seps = []
     for seed in (1, 2, 3, 4):
         sc, _, _ = run_bundled("target-detection-quadrotor", Overrides(seed=seed, duration_s=2.5))
         assert sc["metrics"]["saturation_violations"] == 0
         seps.append(sc["metrics"]["min_separation_m"])
-    fraction = sum(s >= 0.5 for s in seps) / len(seps)
-    assert fraction >= 0.75, seps  # the fraction, not one chosen seed (old mission: 0.25)
-    assert min(seps) > 0.4, seps  # none of these four comes near a collision (0.47 m)
+    assert min(seps) >= 0.5, seps
+
+
+def test_one_group_pointmass_keeps_its_separation_at_a_seed_that_collided():
+    """With the dissertation's reference alone seed 7 came within 0.35 m at t = 13.2 s (13 of
+    seeds 1-40 collided); with closing and obstacle damping it keeps 0.79 m."""
+    sc, _, _ = run_bundled("collision-one-group-pointmass", Overrides(seed=7, duration_s=14.0))
+    m = sc["metrics"]
+    assert m["saturation_violations"] == 0 and m["collisions"] == 0
+    assert m["min_separation_m"] >= 0.5 and m["min_obstacle_clearance_m"] >= 0.5
