@@ -5,6 +5,7 @@ import struct
 import numpy as np
 import pytest
 
+from refswarm.comms import messages
 from refswarm.comms.inproc import InProcTransport
 from refswarm.comms.link import LinkModel, LinkParameters, LossModel
 from refswarm.comms.messages import (
@@ -196,7 +197,7 @@ def test_a_state_payload_position_and_velocity_round_trips_and_bad_ones_are_drop
     with pytest.raises(MessageError):
         CODEC.encode(Decision(1, 1, 9, 1, point=(1.0, 2.0, 3.0, 4.0, 5.0)))
     body = CODEC.encode(two)[:-TAG_BYTES]
-    head = 14  # message header; then the flags byte
+    head = messages._HEAD.size  # message header; then the flags byte
     for bad in (
         body[:head] + bytes([0x40]) + body[head + 1 :],  # a state of dimension 0
         body[:head] + body[head : head + 1 + 12] + body[head + 17 :],  # a truncated state
