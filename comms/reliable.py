@@ -7,7 +7,7 @@ acknowledged it yet, so the others neither act on it nor answer it
 
 * a decision stamped ahead of now (a lead, ``due``) gets *early copies* every
   ``copy_interval`` while a copy can still arrive by its stamp (send tick + the measured
-  one-way latency <= stamp);
+  one-way latency <= stamp; in the first half of the lead while no latency is measured);
 * after that (and for messages without a stamp ahead) a copy is due one retransmission
   timeout after the previous one, doubling up to ``max_interval``; the first timeout is the
   measured round trip (``2 x`` the one-way latency estimate + one tick), never less than
@@ -265,7 +265,9 @@ class ReliableChannel:
         still arrive by ``due`` (send tick + measured one-way latency <= due)."""
         if due is None:
             return []
-        window = due - (self.estimator.one_way or 1) - tick
+        d = self.estimator.one_way
+        # latency not measured yet: assume it may take up to half the lead
+        window = (due - tick) // 2 if d is None else due - d - tick
         n = min(self.estimator.copies() - 1, window // self.copy_interval)
         if n <= 0:
             return []

@@ -132,3 +132,18 @@ def test_a_cumulative_ack_settles_an_earlier_message_whose_acks_were_lost():
     assert chans[0].unacknowledged == 0  # at 2.5 s (old: A still waiting for vehicle 3)
     repairs_of_a = [t for t, s, m in sent if isinstance(m, Repair) and m.inner == a]
     assert repairs_of_a == [100]
+
+
+def test_early_copies_before_any_latency_is_measured_leave_in_the_first_half_of_the_lead():
+    """With no latency measured, the early copies of a decision stamped 600 ticks ahead are
+    spread over the first 300 ticks, so that a copy sent last still arrives by the stamp on
+    a link of up to 300 ticks (they once spread over the whole lead: a 2 s link could not
+    deliver the last one in time)."""
+    _, _, chans = _team(LinkParameters())
+    ch = chans[0]
+    assert ch.estimator.one_way is None
+    early = ch._early_schedule(1000, 1600)
+    assert len(early) == ch.estimator.copies() - 1 >= 2
+    assert all(1000 < k <= 1300 for k in early)
+    ch.estimator.add_latency(200)  # once measured: the window is the stamp minus the latency
+    assert max(ch._early_schedule(1000, 1600)) <= 1400

@@ -41,6 +41,17 @@ def test_auto_lead_applies_every_decision_on_time_under_2s_delay_and_40pct_loss(
     assert m["replica_divergence_max_m"] == 0
 
 
+def test_a_first_decision_before_any_latency_is_measured_is_on_time_under_2s_and_40pct():
+    # seed 10: the investigate order leaves at 3.8 s, before any round trip; its early copies
+    # spread over the whole 6 s lead (the last one could not arrive in time) and vehicle 2
+    # replayed it 2 s late, cutting through a teammate (0.08 m)
+    sc, log = _run("target-detection", seed=10, delay_s=2.0, loss="0.4")
+    m = sc["metrics"]
+    assert m["collisions"] == 0 and m["min_separation_m"] >= 0.5
+    first = log["decisions"][0]
+    assert first["lead_s"] == 6.0 and first["on_time"] == 3 and first["replayed"] == 0
+
+
 def test_bandwidth_saving_at_least_100x_under_20pct_loss():
     sc, _ = _run("target-detection", seed=202, delay_s=1.0, loss="0.2")
     m = sc["metrics"]
