@@ -321,7 +321,8 @@ def ch2_rows() -> None:
         )
 
 
-def _footprints(log_dir: Path) -> list[dict]:
+def footprints(log_dir: Path) -> list[dict]:
+    """The ``footprint`` line of every vehicle log (start-up, RSS, modules)."""
     out = []
     for log in sorted(log_dir.glob("vehicle-*.log")):
         for line in log.read_text().splitlines():
@@ -352,7 +353,7 @@ def zenoh_row(label: str, path: Path, duration: float, env: dict | None = None) 
     finally:
         os.environ.clear()
         os.environ.update(saved)
-    fp = _footprints(logs)
+    fp = footprints(logs)
     lost = fig["vehicles_crashed"]
 
     def mx(key):

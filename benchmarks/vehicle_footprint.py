@@ -17,7 +17,6 @@ over-counts them and PSS is the per-vehicle cost of the team.
 from __future__ import annotations
 
 import argparse
-import ast
 import os
 import statistics
 import sys
@@ -30,6 +29,8 @@ import yaml
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from scale import footprints  # noqa: E402
 
 from refswarm.missions.build import Overrides  # noqa: E402
 from refswarm.missions.launcher import LaunchOptions, run_processes  # noqa: E402
@@ -48,15 +49,6 @@ def smaps_mb(pid: int) -> tuple[float, float]:
     except OSError:
         pass
     return rss, pss
-
-
-def footprints(log_dir: Path) -> list[dict]:
-    out = []
-    for log in sorted(log_dir.glob("vehicle-*.log")):
-        for line in log.read_text().splitlines():
-            if ": footprint " in line:
-                out.append(ast.literal_eval(line.split(": footprint ", 1)[1]))
-    return out
 
 
 def one(n: int, spawn: str, duration: float) -> None:
