@@ -58,6 +58,7 @@ the results short.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -676,6 +677,8 @@ def run_processes(
         recent: list[float] = []
         cpu = _Progress(team.procs)
 
+        stacked: set[int] = set()
+
         def declare_lost(vid: int, tick: int, why: str) -> None:
             dead.add(vid)
             lost_at[vid] = tick
@@ -771,6 +774,11 @@ def run_processes(
             for vid in dead:
                 proc = team.procs.get(vid)
                 if proc is not None and proc.poll() is None:
+                    if vid not in stacked and lost_why.get(vid, "").startswith("no answer"):
+                        stacked.add(vid)
+                        with contextlib.suppress(OSError):
+                            proc.send_signal(signal.SIGUSR1)  # its stacks, into its log
+                            time.sleep(0.2)
                     proc.kill()  # frozen: it was declared lost, it must not come back
             if acked:
                 recent.append(t_others)

@@ -38,6 +38,7 @@ because it builds the vehicle from a mission file, and ``agents`` may not import
 
 from __future__ import annotations
 
+import faulthandler
 import os
 import signal
 import sys
@@ -283,6 +284,9 @@ def _run_vehicle(args) -> int:
     # parent-death signal, armed by the CLI before any heavy import) or stops the team while
     # this vehicle is still starting ends it at once; there is nothing to hand over yet.
     signal.signal(signal.SIGINT, on_signal)
+    # the launcher sends SIGUSR1 before it kills a vehicle that stopped answering: every
+    # thread's stack goes to this vehicle's log (where it was stuck)
+    faulthandler.register(signal.SIGUSR1, file=sys.stderr, all_threads=True)
     die_with_parent()
     try:
         key = team_key(os.environ.get(KEY_ENV))
