@@ -224,28 +224,40 @@ def kind_rows() -> None:
     quadrotor_mission_row()
 
 
-def quadrotor_mission_row(duration_s: float = 10.0) -> None:
-    """The bundled target-detection-quadrotor mission in one process: per-vehicle real-time
-    factor per CPU second with the numpy step (the oracle) and with the compiled step."""
-    from refswarm.agents.quadrotor_flight import FlyableQuadrotor
+def _in_process_rtf(mission: str, duration_s: float, oracle) -> dict[str, float]:
+    """Per-vehicle real-time factor per CPU second of a bundled mission in one process, with
+    ``oracle(scn)`` swapping in the vehicles' reference step ("oracle") and as built
+    ("compiled")."""
     from refswarm.missions.build import build
     from refswarm.missions.loader import load
     from refswarm.missions.runner import run
 
-    path = LIBRARY / "target-detection-quadrotor.yaml"
+    path = LIBRARY / f"{mission}.yaml"
     out = {}
-    for label in ("numpy", "compiled"):
+    for label in ("oracle", "compiled"):
         m, lines, _ = load(path)
         scn = build(m, lines, str(path), Overrides(duration_s=duration_s))
-        if label == "numpy":
-            for v in scn.vehicles:
-                q = v.mover.vehicle
-                v.mover.vehicle = FlyableQuadrotor(q.config, q.plant, q.x.copy(), compiled=False)
+        if label == "oracle":
+            oracle(scn)
         c0 = time.process_time()
         run(scn)
         out[label] = duration_s * len(scn.vehicles) / (time.process_time() - c0)
+    return out
+
+
+def quadrotor_mission_row(duration_s: float = 10.0) -> None:
+    """The bundled target-detection-quadrotor mission in one process: per-vehicle real-time
+    factor per CPU second with the numpy step (the oracle) and with the compiled step."""
+    from refswarm.agents.quadrotor_flight import FlyableQuadrotor
+
+    def numpy_step(scn) -> None:
+        for v in scn.vehicles:
+            q = v.mover.vehicle
+            v.mover.vehicle = FlyableQuadrotor(q.config, q.plant, q.x.copy(), compiled=False)
+
+    out = _in_process_rtf("target-detection-quadrotor", duration_s, numpy_step)
     print(
-        f"  {'target-detection-quadrotor, per vehicle':36s} x{out['numpy']:5.0f} (numpy step) "
+        f"  {'target-detection-quadrotor, per vehicle':36s} x{out['oracle']:5.0f} (numpy step) "
         f"x{out['compiled']:5.0f} (compiled) real time per CPU second, in process"
     )
 
@@ -253,24 +265,15 @@ def quadrotor_mission_row(duration_s: float = 10.0) -> None:
 def auv_mission_row(duration_s: float = 10.0) -> None:
     """The bundled auv-target-detection mission in one process: per-vehicle real-time factor
     per CPU second, with the vehicles' Python step (the oracle) and with the compiled tick."""
-    from refswarm.missions.build import build
-    from refswarm.missions.loader import load
-    from refswarm.missions.runner import run
     from tests.agents.auv_oracle import OracleAuvMover
 
-    path = LIBRARY / "auv-target-detection.yaml"
-    out = {}
-    for label in ("python", "compiled"):
-        m, lines, _ = load(path)
-        scn = build(m, lines, str(path), Overrides(duration_s=duration_s))
-        if label == "python":
-            for v in scn.vehicles:
-                v.mover.__class__ = OracleAuvMover
-        c0 = time.process_time()
-        run(scn)
-        out[label] = duration_s * len(scn.vehicles) / (time.process_time() - c0)
+    def python_step(scn) -> None:
+        for v in scn.vehicles:
+            v.mover.__class__ = OracleAuvMover
+
+    out = _in_process_rtf("auv-target-detection", duration_s, python_step)
     print(
-        f"  {'auv-target-detection, per vehicle':36s} x{out['python']:5.0f} (Python step) "
+        f"  {'auv-target-detection, per vehicle':36s} x{out['oracle']:5.0f} (Python step) "
         f"x{out['compiled']:5.0f} (compiled) real time per CPU second, in process (goal >= 100x)"
     )
 
