@@ -35,6 +35,19 @@ CHANNEL_CAPACITY = 1 << 20
 #: by the launcher (process exit, deadline), not by liveliness.
 DEFAULT_LEASE_MS = 10_000
 
+#: How long (us) a reliable, blocking message may wait for room in a link's queue before Zenoh
+#: *closes the transport* (``congestion_control.block.wait_before_close``; Zenoh's default is
+#: 5 s).  A closed transport loses every message queued or sent until the session reconnects,
+#: and the peer never learns which: with the default, a vehicle starved for a few seconds on a
+#: loaded machine lost a clock ``tick`` and was declared lost for silence (the 64-vehicle
+#: false loss: docs/performance.md).  Longer than the lease and than the launcher's answer cap,
+#: so a dead or frozen peer is closed by the lease (silence) and a slow one is waited for.
+BLOCK_WAIT_BEFORE_CLOSE_US = 120_000_000
+
+#: Set to a Zenoh log filter (for example ``warn`` or ``zenoh_transport=debug``) to have
+#: every refswarm process print Zenoh's own log (transport closures, reconnections).
+ZENOH_LOG_ENV = "REFSWARM_ZENOH_LOG"
+
 
 def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
     """A ``tcp/HOST:PORT`` endpoint on a port that was free a moment ago."""
@@ -64,7 +77,18 @@ def session_config(
     cfg: dict = {
         "mode": mode,
         "scouting": {"multicast": {"enabled": False}},
-        "transport": {"link": {"tx": {"lease": int(lease_ms)}}},
+        "transport": {
+            "link": {
+                "tx": {
+                    "lease": int(lease_ms),
+                    "queue": {
+                        "congestion_control": {
+                            "block": {"wait_before_close": BLOCK_WAIT_BEFORE_CLOSE_US}
+                        }
+                    },
+                }
+            }
+        },
     }
     if auth:
         cfg["transport"]["auth"] = auth
@@ -82,6 +106,18 @@ def session_config(
     if listen:
         cfg["listen"] = {"endpoints": list(listen)}
     return cfg
+
+
+_log_started = False
+
+
+def _start_zenoh_log(zenoh) -> None:
+    """Zenoh's own log on stderr, once per process, if :data:`ZENOH_LOG_ENV` asks for it."""
+    global _log_started
+    level = os.environ.get(ZENOH_LOG_ENV)
+    if level and not _log_started:
+        _log_started = True
+        zenoh.init_log_from_env_or(level)
 
 
 class Inbox:
@@ -159,6 +195,7 @@ class ZenohBus:
             auth=client_auth(credentials),
             tls=tls,
         )
+        _start_zenoh_log(zenoh)
         self.session = zenoh.open(zenoh.Config.from_json5(json.dumps(cfg)))
         self._declared: list = []
         self._publishers: dict[str, object] = {}
@@ -317,6 +354,7 @@ class EmbeddedRouter:
 
         last: Exception | None = None
         extra = security.config() if security is not None else None
+        _start_zenoh_log(zenoh)
         for _ in range(attempts):
             ep = endpoint or free_tcp_endpoint()
             cfg = session_config("router", listen=[ep], tls=tls, extra=extra)

@@ -225,3 +225,71 @@ def test_mutual_tls_delivers_and_refuses_sessions_without_a_certificate(tmp_path
                 ZenohBus("t", connect=[router.endpoint], tls=bad).close()
         with pytest.raises(Exception, match="Unable to connect"):  # plain TCP to a TLS port
             ZenohBus("t", connect=[router.endpoint.replace("tls/", "tcp/")]).close()
+
+
+STOPPED_READER = textwrap.dedent(
+    """
+    import sys
+    from refswarm.comms.zenoh_session import ZenohBus
+    bus = ZenohBus("stall", connect=[sys.argv[1]])
+    bulk = bus.subscribe("bulk")
+    bus.put("reader-ready", b"")
+    seen, end = [], None
+    while end is None or len(seen) < end:
+        if not bulk.wait(30.0):
+            break
+        for item in bulk.drain():
+            if item.payload[:3] == b"end":
+                end = int(item.payload[3:])
+            else:
+                seen.append(int.from_bytes(item.payload[:4], "big"))
+    print(len(seen), int(seen == list(range(len(seen)))), flush=True)
+    bus.close()
+    """
+)
+
+
+def test_a_reader_stopped_for_longer_than_zenohs_block_wait_loses_nothing():
+    """A process that reads nothing for 6.5 s (SIGSTOP: a vehicle starved on a loaded machine)
+    while 32 kB messages pile up toward it, more than Zenoh's default ``wait_before_close``
+    (5 s) and less than the 10 s lease: every message still arrives, in order.  With Zenoh's
+    default the router closed the reader's transport and the messages queued meanwhile were
+    lost (the 64-vehicle false loss: docs/performance.md)."""
+    import threading
+
+    with EmbeddedRouter() as router, ZenohBus("stall", connect=[router.endpoint]) as writer:
+        ready = writer.subscribe("reader-ready")
+        proc = subprocess.Popen(
+            [sys.executable, "-c", STOPPED_READER, router.endpoint],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            assert ready.wait(30.0)
+            os.kill(proc.pid, signal.SIGSTOP)
+            sent, longest, stop = [0], [0.0], threading.Event()
+            body = bytes(32 * 1024)
+
+            def write() -> None:
+                while not stop.is_set():
+                    t = time.monotonic()
+                    writer.put("bulk", sent[0].to_bytes(4, "big") + body)
+                    longest[0] = max(longest[0], time.monotonic() - t)
+                    sent[0] += 1
+
+            th = threading.Thread(target=write, daemon=True)
+            th.start()
+            time.sleep(6.5)
+            os.kill(proc.pid, signal.SIGCONT)
+            stop.set()
+            th.join(30.0)
+            assert not th.is_alive()
+            writer.put("bulk", b"end%d" % sent[0])
+            out, _ = proc.communicate(timeout=60)
+        finally:
+            proc.kill()
+            proc.wait(5)
+    # the path toward the reader was full: the writer itself was held up for seconds
+    assert longest[0] > 2.0, longest[0]
+    got, in_order = (int(x) for x in out.split())
+    assert (got, in_order) == (sent[0], 1), (got, sent[0])
