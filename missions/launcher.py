@@ -240,16 +240,26 @@ class _Team:
         self.server: VehicleServer | None = None
         self.logs: dict[int, Path] = {}
         self.alive_events: list[tuple[str, bool]] = []
+        self.link_drops: dict[str, list[float]] = {}  # name -> when its token went away
         self.lock = threading.Lock()
 
     def on_alive(self, name: str, alive: bool) -> None:
         with self.lock:
             self.alive_events.append((name, alive))
+            if not alive:
+                self.link_drops.setdefault(name, []).append(time.monotonic())
 
     def take_alive(self) -> list[tuple[str, bool]]:
         with self.lock:
             ev, self.alive_events = self.alive_events, []
         return ev
+
+    def drops_of(self, vid: int, since: float, until: float | None = None) -> list[float]:
+        """When vehicle ``vid``'s liveliness token went away in [since, until]: its Zenoh
+        session lost its link to the router (or the process ended)."""
+        with self.lock:
+            times = list(self.link_drops.get(str(vid), ()))
+        return [t for t in times if t >= since and (until is None or t <= until)]
 
     def log_tail(self, vid: int) -> str:
         p = self.logs.get(vid)
@@ -476,6 +486,7 @@ def run_processes(
     clock_stats: dict = {}
     recv = ControlReceiver(wkey, run_id)
     alive_seen: dict[str, int] = {}
+    relinked: dict[str, int] = {}  # member -> links closed (and reopened) while the clock ran
     k = 0
     t_start = time.perf_counter()
     wall = 0.0
@@ -678,6 +689,7 @@ def run_processes(
         cpu = _Progress(team.procs)
 
         stacked: set[int] = set()
+        last_answer: dict[int, tuple] = {}
 
         def declare_lost(vid: int, tick: int, why: str) -> None:
             dead.add(vid)
@@ -732,6 +744,7 @@ def run_processes(
                     if got is None:
                         continue
                     channel, vid, head, arr = got
+                    last_answer[vid] = (channel, head.get("batch"))
                     if channel == "truth" and head["type"] == "summary":
                         _load_summary(records[vid], head, arr)  # left on a signal of its own
                         continue
@@ -769,7 +782,17 @@ def run_processes(
                         cap = max(opts.answer_timeout_s, 3 * limit)
                         if waited < cap and cpu.busy_within(vid, now, limit):
                             continue  # computing: waiting its turn, not dead
-                        declare_lost(vid, K, f"no answer within {waited:.1f} s")
+                        why = (
+                            f"no answer within {waited:.1f} s to batch {batch} (to tick {K}; "
+                            f"its last answer: {last_answer.get(vid)})"
+                        )
+                        drops = team.drops_of(vid, t0_wall)
+                        if drops:  # a closed link (its or this launcher's) loses messages
+                            why += (
+                                f" (its liveliness token went away {drops[-1] - t0_wall:.1f} s "
+                                "into the run: a Zenoh link closed)"
+                            )
+                        declare_lost(vid, K, why)
                 acks.wait(0.02)
             for vid in dead:
                 proc = team.procs.get(vid)
@@ -834,6 +857,14 @@ def run_processes(
                     k, n, time.perf_counter() - t_start, {"published": sum(published.values())}
                 )
         wall = time.perf_counter() - t_start
+        # live vehicles whose token went away while the clock ran: a Zenoh link closed (the
+        # vehicle's or this launcher's), and what it carried meanwhile was lost; a healthy run
+        # has none (docs/performance.md)
+        t_end = time.monotonic()
+        for v in ids:
+            if v not in dead and team.drops_of(v, t0_wall, t_end):
+                relinked[str(v)] = len(team.drops_of(v, t0_wall, t_end))
+        stats["zenoh_links_closed"] = sorted(int(v) for v in relinked)
         clock_stats.update(stats)
         # ---------------------------------------------------------------- summaries
         if _collect(clock_tx, truths, take, records, dead, SUMMARY_TIMEOUT_S, signals):
@@ -895,7 +926,9 @@ def run_processes(
             alive_seen[name] = alive_seen.get(name, 0) + 1
     for name, count in alive_seen.items():
         known = name == "launcher" or (name.isdigit() and int(name) in records)
-        alive_forged += count if not known else count - 1
+        # a member's token declared again after its link closed and reopened is not forged
+        again = relinked.get(name, 0)
+        alive_forged += count if not known else max(0, count - 1 - again)
     figures.update(
         {
             "clock": clock_stats,

@@ -286,7 +286,15 @@ def _run_vehicle(args) -> int:
     signal.signal(signal.SIGINT, on_signal)
     # the launcher sends SIGUSR1 before it kills a vehicle that stopped answering: every
     # thread's stack goes to this vehicle's log (where it was stuck)
-    faulthandler.register(signal.SIGUSR1, file=sys.stderr, all_threads=True)
+    # thread's stack goes to this vehicle's log (where it was stuck), then the clock loop's
+    # state (``where``: the tick, the last batch accepted, the control counters)
+    where: dict = {}
+
+    def on_usr1(signum, frame):
+        print(f"refswarm vehicle: clock state {where}", file=sys.stderr, flush=True)
+
+    signal.signal(signal.SIGUSR1, on_usr1)
+    faulthandler.register(signal.SIGUSR1, file=sys.stderr, all_threads=True, chain=True)
     die_with_parent()
     try:
         key = team_key(os.environ.get(KEY_ENV))
@@ -372,10 +380,13 @@ def _run_vehicle(args) -> int:
             truth_tx.send(h, arrays)
 
         while not stop.is_set():
+            where.update(k=k, heard_ago=None if heard is None else time.monotonic() - heard)
+            where["control"] = recv.report()
             got = clock.wait(0.2)
             accepted = []
             for item in clock.drain() if got else ():
                 channel = "beat" if item.key.endswith("/beat") else "clock"
+                where[f"{channel}_items"] = where.get(f"{channel}_items", 0) + 1
                 msg = recv.accept(channel, item.key, item.payload)
                 if msg is not None:
                     heard = item.t if heard is None else max(heard, item.t)
@@ -416,6 +427,9 @@ def _run_vehicle(args) -> int:
                     return 0
                 if kind != "tick":
                     continue
+                where["last_tick"] = {
+                    x: head.get(x) for x in ("batch", "to", "spec", "rollback", "n")
+                }
                 try:
                     job = _Batch(head, k, n_ticks, checkpoint is not None)
                 except (KeyError, TypeError, ValueError, AttributeError):
@@ -465,6 +479,7 @@ def _run_vehicle(args) -> int:
                     arrays["samples"] = np.array(samples)
                     arrays["sample_ticks"] = np.array(sticks, dtype=np.int64)
                 truth_tx.send({"type": "truth", "id": args.id, "to": K, "batch": job.batch}, arrays)
+                where["answered"] = (job.batch, K)
                 ack_tx.send(
                     {
                         "type": "ack",
