@@ -44,6 +44,14 @@ DEFAULT_LEASE_MS = 10_000
 #: so a dead or frozen peer is closed by the lease (silence) and a slow one is waited for.
 BLOCK_WAIT_BEFORE_CLOSE_US = 120_000_000
 
+#: Zenoh's shared-memory transport is off.  With it on (Zenoh's default), every message above
+#: 3 kB (a vehicle's ground truth of a batch, its summary) travels as a shared-memory chunk that
+#: a watchdog invalidates if the receiving thread has not mapped it within about 0.1-0.2 s; on
+#: a loaded machine the message is then dropped silently (no error, no counter: zenoh issue
+#: 2628).  In 64-vehicle runs beside a CPU hog, 6 of 51 lost a vehicle's ground truth this
+#: way (its acknowledgement, small, arrived): the false losses of docs/performance.md.
+SHARED_MEMORY = False
+
 #: Set to a Zenoh log filter (for example ``warn`` or ``zenoh_transport=debug``) to have
 #: every refswarm process print Zenoh's own log (transport closures, reconnections).
 ZENOH_LOG_ENV = "REFSWARM_ZENOH_LOG"
@@ -87,7 +95,8 @@ def session_config(
                         }
                     },
                 }
-            }
+            },
+            "shared_memory": {"enabled": SHARED_MEMORY},
         },
     }
     if auth:
