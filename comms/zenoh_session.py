@@ -44,13 +44,15 @@ DEFAULT_LEASE_MS = 10_000
 #: so a dead or frozen peer is closed by the lease (silence) and a slow one is waited for.
 BLOCK_WAIT_BEFORE_CLOSE_US = 120_000_000
 
-#: Zenoh's shared-memory transport is off.  With it on (Zenoh's default), every message above
-#: 3 kB (a vehicle's ground truth of a batch, its summary) travels as a shared-memory chunk that
-#: a watchdog invalidates if the receiving thread has not mapped it within about 0.1-0.2 s; on
-#: a loaded machine the message is then dropped silently (no error, no counter: zenoh issue
-#: 2628).  In 64-vehicle runs beside a CPU hog, 6 of 51 lost a vehicle's ground truth this
-#: way (its acknowledgement, small, arrived): the false losses of docs/performance.md.
-SHARED_MEMORY = False
+#: Messages above this size (bytes) travel through Zenoh's shared memory (its default: 3 kB).
+#: A shared-memory chunk is invalidated by a watchdog if the receiving thread has not mapped
+#: it within about 0.1-0.2 s, and the message is then dropped silently (no error, no counter:
+#: zenoh issue 2628).  With the default, 6 of 51 64-vehicle runs beside a CPU hog lost a
+#: vehicle's ground truth of a batch that way (its small acknowledgement arrived): the false
+#: losses of docs/performance.md.  Only the final summaries (megabytes, re-sent every 2 s
+#: until the launcher confirms them) are this large; with shared memory off altogether, 63 of
+#: 64 summaries did not arrive within 30 s over TCP through the router.
+SHARED_MEMORY_THRESHOLD = 1 << 20
 
 #: Set to a Zenoh log filter (for example ``warn`` or ``zenoh_transport=debug``) to have
 #: every refswarm process print Zenoh's own log (transport closures, reconnections).
@@ -96,7 +98,9 @@ def session_config(
                     },
                 }
             },
-            "shared_memory": {"enabled": SHARED_MEMORY},
+            "shared_memory": {
+                "transport_optimization": {"message_size_threshold": SHARED_MEMORY_THRESHOLD}
+            },
         },
     }
     if auth:
@@ -334,7 +338,10 @@ class ZenohBus:
         if self._spawner is not None:
             self._spawner[0].append(None)
             self._spawner[1].set()
-        self.session.close()
+        try:
+            self.session.close()
+        except Exception:  # noqa: BLE001 - ZError "close operation timed out" (a loaded
+            pass  # machine): the process is ending; nothing it could still send matters
 
     def __enter__(self) -> ZenohBus:
         return self
@@ -379,7 +386,10 @@ class EmbeddedRouter:
         raise RuntimeError(f"could not start the embedded Zenoh router: {last}")
 
     def close(self) -> None:
-        self.session.close()
+        try:
+            self.session.close()
+        except Exception:  # noqa: BLE001 - ZError "close operation timed out" (as ZenohBus)
+            pass
 
     def __enter__(self) -> EmbeddedRouter:
         return self
