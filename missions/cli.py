@@ -766,6 +766,9 @@ def build_parser() -> argparse.ArgumentParser:
     veh.add_argument(
         "--realtime", action="store_true", help="follow the wall clock instead of the lockstep"
     )
+    veh.add_argument(  # fault injection (tests): an answer lost in transit
+        "--drop-truth-of-batch", type=int, default=None, help=argparse.SUPPRESS
+    )
     add_vehicle_arguments(veh)
     veh.set_defaults(func=_cmd_vehicle)
     swp = sub.add_parser(

@@ -107,6 +107,8 @@ INTERRUPT_COLLECT_S = 0.8
 INTERRUPT_GRACE_S = 0.4
 #: How long the end of a run waits for the vehicles' summaries.
 SUMMARY_TIMEOUT_S = 30.0
+#: The ``stop`` is sent again this often to vehicles whose summary has not come.
+STOP_AGAIN_S = 3.0
 
 
 class LaunchError(RuntimeError):
@@ -684,6 +686,8 @@ def run_processes(
             "rolled_back": 0,
             "deadline_max_s": 0.0,
             "launcher_stalled_s": 0.0,
+            "asked_again": 0,
+            "answered_when_asked_again": 0,
         }
         recent: list[float] = []
         cpu = _Progress(team.procs)
@@ -715,17 +719,16 @@ def run_processes(
                 while (pause := due - time.monotonic()) > 0:
                     signals.check()
                     time.sleep(min(pause, 0.05))
-            clock_tx.send(
-                {
-                    "type": "tick",
-                    "to": K,
-                    "counts": {str(v): published[v] for v in ids},
-                    "lost": announce,
-                    "batch": batch,
-                    "spec": spec,
-                    "rollback": rollback,
-                }
-            )
+            tick_head = {
+                "type": "tick",
+                "to": K,
+                "counts": {str(v): published[v] for v in ids},
+                "lost": announce,
+                "batch": batch,
+                "spec": spec,
+                "rollback": rollback,
+            }
+            clock_tx.send(tick_head)
             announce = []
             rollback = False
             acked: dict[int, dict] = {}
@@ -734,6 +737,8 @@ def run_processes(
             t_others = 0.0  # when the last vehicle to answer so far answered (since t_sent)
             # time this process itself was not running (a loaded machine): not the vehicles'
             stalled, last_look, confirm_at = 0.0, t_sent, None
+            asked_again: set[int] = set()
+            next_ask = None  # when the pending vehicles are next asked again
             while True:
                 signals.check(INTERRUPT_GRACE_S)  # the batch under way is usually complete
                 for vid, proc in team.procs.items():
@@ -765,6 +770,7 @@ def run_processes(
                     v for v in ids if v not in dead and not (v in acked and K in truth_buf[v])
                 ]
                 if not pending:
+                    stats["answered_when_asked_again"] += len(asked_again - dead)
                     break
                 now = time.monotonic()
                 stalled += max(0.0, now - last_look - STALL_S)
@@ -775,6 +781,14 @@ def run_processes(
                 stats["launcher_stalled_s"] = max(stats["launcher_stalled_s"], stalled)
                 if waited > DEADLINE_MIN_S / 2:
                     cpu.sample(now)
+                if waited > limit / 2 and (next_ask is None or now >= next_ask):
+                    # a tick or an answer lost in transit: ask again (the same tick, a new
+                    # number); a vehicle that answered sends its answer again, one that
+                    # never got the tick runs it (docs/control-plane.md)
+                    clock_tx.send({**tick_head, "again": pending})
+                    asked_again.update(pending)
+                    stats["asked_again"] += len(pending)
+                    next_ask = now + limit / 2
                 if waited > limit and confirm_at is None:
                     confirm_at = now + CONFIRM_S  # answers queued while this process was
                 elif waited > limit and now >= confirm_at:  # starved come in meanwhile
@@ -976,9 +990,13 @@ def _collect(clock_tx, inbox, take, records, dead, timeout_s, signals) -> bool:
     clock_tx.send({"type": "stop"})
     expect = {v for v in records if v not in dead and not records[v].have_summary}
     end = time.monotonic() + timeout_s
+    again = time.monotonic() + STOP_AGAIN_S
     while expect and time.monotonic() < end:
         if signals is not None:
             signals.check()
+        if time.monotonic() > again:  # a stop lost in transit (a vehicle resends its summary)
+            clock_tx.send({"type": "stop"})
+            again = time.monotonic() + STOP_AGAIN_S
         inbox.wait(0.05)
         for item in inbox.drain():
             got = take(item)

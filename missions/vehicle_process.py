@@ -367,6 +367,8 @@ def _run_vehicle(args) -> int:
         confirmed: float | None = None
         k = 0
         checkpoint = None
+        answered: tuple | None = None  # (batch, truth header, truth arrays, ack header)
+        drop_truth = getattr(args, "drop_truth_of_batch", None)  # fault injection (tests)
 
         signal.signal(signal.SIGTERM, on_signal)
         if parent_gone():  # it died while this vehicle was starting
@@ -427,6 +429,22 @@ def _run_vehicle(args) -> int:
                     return 0
                 if kind != "tick":
                     continue
+                again = head.get("again")  # the launcher asks again: an answer went missing
+                if again is not None and answered is not None:
+                    try:
+                        old = int(head["batch"]) <= answered[0]
+                    except (KeyError, TypeError, ValueError):
+                        old = False
+                    if old:
+                        if (
+                            isinstance(again, list)
+                            and args.id in again
+                            and (head["batch"] == answered[0])
+                        ):
+                            truth_tx.send(answered[1], answered[2])
+                            ack_tx.send(answered[3])
+                            where["answers_resent"] = where.get("answers_resent", 0) + 1
+                        continue  # answered already (a tick lost in transit is taken below)
                 where["last_tick"] = {
                     x: head.get(x) for x in ("batch", "to", "spec", "rollback", "n")
                 }
@@ -478,19 +496,23 @@ def _run_vehicle(args) -> int:
                 if samples:
                     arrays["samples"] = np.array(samples)
                     arrays["sample_ticks"] = np.array(sticks, dtype=np.int64)
-                truth_tx.send({"type": "truth", "id": args.id, "to": K, "batch": job.batch}, arrays)
+                truth_head = {"type": "truth", "id": args.id, "to": K, "batch": job.batch}
+                ack_head = {
+                    "type": "ack",
+                    "id": args.id,
+                    "tick": K,
+                    "batch": job.batch,
+                    "published": ep.counter,
+                    "left": ep.left_at,
+                    "first_send": first,
+                }
+                answered = (job.batch, truth_head, arrays, ack_head)
                 where["answered"] = (job.batch, K)
-                ack_tx.send(
-                    {
-                        "type": "ack",
-                        "id": args.id,
-                        "tick": K,
-                        "batch": job.batch,
-                        "published": ep.counter,
-                        "left": ep.left_at,
-                        "first_send": first,
-                    }
-                )
+                if drop_truth == job.batch:
+                    drop_truth = None  # lost once, as a message in transit would be
+                else:
+                    truth_tx.send(truth_head, arrays)
+                ack_tx.send(ack_head)
         # A signal: leave the summary we have for the launcher (an interrupted run is
         # scored from it) unless the launcher is gone.
         if heard is not None and not parent_gone():

@@ -106,6 +106,23 @@ def _fault(victim: int, at_tick: int, sig: int):
     return state, on_started, progress
 
 
+def test_an_answer_lost_in_transit_is_asked_for_again_not_taken_for_a_death(tmp_path):
+    """Vehicle 2's ground truth of batch 3 is lost once (fault injection, as a message lost in
+    transit): after half the deadline the launcher sends that tick again to the vehicles it
+    lacks an answer from, vehicle 2 sends the same answer again, nobody is lost, and the run
+    scores exactly as in process.  The old launcher declared vehicle 2 lost at the deadline
+    (an idle process: the false loss of the 64-vehicle run, docs/control-plane.md)."""
+    ov = Overrides(duration_s=6.0)
+    drop = {2: ["--drop-truth-of-batch", "3"]}
+    sc, log, res, fig = run_zenoh("target-detection", ov, tmp=tmp_path, extra_args=drop)
+    assert fig["vehicles_crashed"] == [], fig["lost_because"]
+    assert fig["clock"]["asked_again"] >= 1
+    assert fig["clock"]["answered_when_asked_again"] >= 1
+    ref, ref_log, _ = inproc("target-detection", ov)
+    assert strip(sc) == strip(ref)
+    assert log["decisions"] == ref_log["decisions"]
+
+
 def test_a_frozen_vehicle_is_declared_lost_at_the_adaptive_deadline(tmp_path):
     """SIGSTOP of vehicle 3 at t = 5 s: the clock stops waiting once the batch's deadline
     (at least DEADLINE_MIN_S, growing with the batch times) has passed without an answer or
