@@ -58,11 +58,12 @@ def test_64_ideal_vehicles_over_zenoh_none_lost_and_replicas_identical(tmp_path)
     assert vehicle_processes(fig["run_id"]) == []
     assert fig["kernels"] == "aot"
     # on a failure: the lost vehicles' own logs, the fork server's and the launcher's clock
-    # figures (a false loss seen once in CI, cause not found: docs/performance.md)
+    # figures (the false losses of a dropped Zenoh message: docs/performance.md)
     lost = [f"vehicle-{v}.log" for v in fig["vehicles_crashed"]] + ["fork-server.log"]
     tails = {n: (logs / n).read_text()[-1500:] for n in lost if (logs / n).exists()}
     clock = {k: v for k, v in fig.items() if k in ("clock", "batch_ticks", "spawn", "lost_at")}
     assert fig["vehicles_crashed"] == [], (fig["lost_because"], clock, tails)
+    assert fig["clock"]["zenoh_links_closed"] == []  # no Zenoh link closed while it ran
     assert not fig["interrupted"]
     scn = res.scenario
     assert len(scn.vehicles) == N
