@@ -38,10 +38,11 @@ DEFAULT_LEASE_MS = 10_000
 #: How long (us) a reliable, blocking message may wait for room in a link's queue before Zenoh
 #: *closes the transport* (``congestion_control.block.wait_before_close``; Zenoh's default is
 #: 5 s).  A closed transport loses every message queued or sent until the session reconnects,
-#: and the peer never learns which: with the default, a vehicle starved for a few seconds on a
-#: loaded machine lost a clock ``tick`` and was declared lost for silence (the 64-vehicle
-#: false loss: docs/performance.md).  Longer than the lease and than the launcher's answer cap,
-#: so a dead or frozen peer is closed by the lease (silence) and a slow one is waited for.
+#: and the peer never learns which: a reader stopped for 6.5 s lost all but 40 of 41,251
+#: messages with the default (tests/comms/test_zenoh_session.py), and with a 20 ms wait the
+#: 64-vehicle run lost vehicles that were only slow to read (docs/performance.md).  Longer
+#: than the lease and than the launcher's answer cap, so a dead or frozen peer is closed by
+#: the lease (silence) and a slow one is waited for.
 BLOCK_WAIT_BEFORE_CLOSE_US = 120_000_000
 
 #: Messages above this size (bytes) travel through Zenoh's shared memory (its default: 3 kB).
