@@ -21,6 +21,8 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from refswarm.comms.thread_slice import short_slice, shorten_zenoh_threads
+
 #: How samples reach Python: "channel" (default): Zenoh queues them in a FIFO channel without
 #: the GIL and one pump thread per subscription hands them over; "callback": Zenoh's own
 #: threads call Python, waiting for the GIL while this process computes (and, in the
@@ -196,13 +198,15 @@ class ZenohBus:
             tls=tls,
         )
         _start_zenoh_log(zenoh)
-        self.session = zenoh.open(zenoh.Config.from_json5(json.dumps(cfg)))
         self._declared: list = []
         self._publishers: dict[str, object] = {}
         self._closed = False
         self._spawner: tuple | None = None
-        if os.environ.get(DELIVERY_ENV, "channel") != "callback":
-            self._spawn(lambda: None, "zenoh-pump-start")  # the spawner, at this priority
+        with short_slice():  # Zenoh's threads and the pumps' spawner inherit it
+            self.session = zenoh.open(zenoh.Config.from_json5(json.dumps(cfg)))
+            if os.environ.get(DELIVERY_ENV, "channel") != "callback":
+                self._spawn(lambda: None, "zenoh-pump-start")  # the spawner, at this priority
+        shorten_zenoh_threads()
 
     def key(self, suffix: str) -> str:
         return f"{self.prefix}/{suffix}"
@@ -220,6 +224,7 @@ class ZenohBus:
             )
             self._publishers[suffix] = pub
             self._declared.append(pub)
+            shorten_zenoh_threads()  # a runtime this declaration started
         if attachment is None:
             pub.put(payload)
         else:
@@ -248,6 +253,7 @@ class ZenohBus:
                 on_sample(sample)
 
         self._spawn(pump, f"zenoh-pump {key_expr}")
+        shorten_zenoh_threads()
 
     def _spawn(self, target: Callable[[], None], name: str) -> None:
         """Start a daemon thread at the priority this session was opened with: a thread
@@ -359,13 +365,15 @@ class EmbeddedRouter:
             ep = endpoint or free_tcp_endpoint()
             cfg = session_config("router", listen=[ep], tls=tls, extra=extra)
             try:
-                self.session = zenoh.open(zenoh.Config.from_json5(json.dumps(cfg)))
+                with short_slice():
+                    self.session = zenoh.open(zenoh.Config.from_json5(json.dumps(cfg)))
             except Exception as exc:  # noqa: BLE001 - port taken between probe and bind
                 last = exc
                 if endpoint:
                     break
                 continue
             self.endpoint = ep
+            shorten_zenoh_threads()
             return
         raise RuntimeError(f"could not start the embedded Zenoh router: {last}")
 
