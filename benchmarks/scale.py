@@ -4,6 +4,7 @@ compiled path side by side in one run, as ratios.
 Run from the repository root (``--quick`` skips the 64-vehicle and the 256-teammate rows)::
 
     OPENBLAS_NUM_THREADS=1 nice -n 10 python benchmarks/scale.py [--quick] [--no-missions]
+        [--latency-only] [--latency-rounds N]
 
 1. One replica RK4 step (dt_ref 0.01 s) for 4/16/64/256 teammates: the numpy form (the test
    oracle, ``tests/dynamics/team_reference_oracle.py``), the compiled kernel and the compiled
@@ -24,7 +25,10 @@ Run from the repository root (``--quick`` skips the 64-vehicle and the 256-teamm
    get every vehicle ready, vehicles lost, and per process (each vehicle's footprint line):
    start-up wall and CPU seconds, RSS at ready and peak, heavy modules imported.  One 4-vehicle
    run with the JIT in every vehicle shows what the ahead-of-time module saves.
-5. Real-time decision latency p50/p99, 4 and 16 vehicles, loopback.
+5. Real-time decision latency p50/p99, 4 and 16 vehicles, loopback: the kernel's default
+   scheduler slice for every thread (old) and a short slice for the threads carrying messages
+   (new), the two teams at the same time, ``--latency-rounds`` rounds (``--latency-only``:
+   this section alone; ``REFSWARM_BENCH_SLICE_US``: the new slice, default 100 us).
 
 All timings on this shared machine are noisy; the ratios of one run are what to quote.
 """
@@ -412,38 +416,80 @@ def mission_rows(quick: bool) -> None:
     zenoh_row("32 pointmass over Zenoh", p, 10.0)
 
 
-def latency_rows() -> None:
+def latency_child(mission: str) -> None:
+    """One real-time run (``--latency-child``): print its delivery latencies as JSON."""
+    import json
+
+    try:
+        res, fig = run_processes(Path(mission), Overrides(), LaunchOptions(realtime=True))
+        out = {"lat": fig["delivery_latency_s"], "lost": len(fig["vehicles_crashed"])}
+    except BaseException as exc:  # noqa: BLE001 - a run that fails under load: say how
+        out = {"error": " ".join(str(exc).split())[:200]}
+    print("LATENCY " + json.dumps(out), flush=True)
+
+
+def latency_rows(rounds: int = 2) -> None:
+    """Section 5, old and new side by side: in each round the two teams run *at the same
+    time* (two launchers, each with its own vehicles), so both see the same load: every
+    thread with the kernel's default scheduler slice (old, ``REFSWARM_LINK_SLICE_US=0``)
+    and the threads carrying messages (Zenoh's, the pumps) with a short slice (new,
+    ``refswarm.comms.thread_slice``)."""
+    import json
+    import subprocess
+
     from zenoh_team import generated_team
 
-    from refswarm.comms.zenoh_session import DELIVERY_ENV
+    from refswarm.comms.thread_slice import SLICE_ENV
 
+    new_us = os.environ.get("REFSWARM_BENCH_SLICE_US", "100")
     print(
         "\n== 5. real-time decision latency (loopback, a decision every 0.25 s; sender's put to"
-        " the receiver's Python thread): Zenoh callbacks (old) vs channel + pump thread (new)"
+        " the receiver's Python thread): default scheduler slice (old) vs a"
+        f" {new_us} us slice for the threads carrying messages (new), both teams at the same"
+        f" time, {rounds} rounds"
     )
     tmp = Path(tempfile.mkdtemp(prefix="refswarm-scale-"))
     goals = {4: 5.0, 16: 10.0}
-    for n in (4, 16):
-        p = tmp / f"lat-{n}.yaml"
-        p.write_text(yaml.safe_dump(generated_team(n, "ideal", 15.0, 0.25)))
-        for mode in ("callback", "channel"):
-            saved = os.environ.get(DELIVERY_ENV)
-            os.environ[DELIVERY_ENV] = mode
-            try:
-                res, fig = run_processes(p, Overrides(), LaunchOptions(realtime=True))
-            finally:
-                if saved is None:
-                    os.environ.pop(DELIVERY_ENV, None)
-                else:
-                    os.environ[DELIVERY_ENV] = saved
-            for kind, st in fig["delivery_latency_s"].items():
-                p99 = 1e3 * st["p99"]
-                met = "met" if p99 < goals[n] else "NOT met"
-                print(
-                    f"  {n:2d} vehicles, {mode:8s} {kind}: {st['count']:5d} deliveries  p50 "
-                    f"{1e3 * st['p50']:6.2f} ms  p99 {p99:6.2f} ms  max {1e3 * st['max']:6.1f} ms"
-                    f"  (goal p99 < {goals[n]:.0f} ms: {met}; load {os.getloadavg()[0]:.1f})"
+    pooled: dict[tuple, list] = {}
+    for rnd in range(rounds):
+        for n in (4, 16):
+            p = tmp / f"lat-{n}.yaml"
+            p.write_text(yaml.safe_dump(generated_team(n, "ideal", 15.0, 0.25)))
+            load0 = os.getloadavg()[0]
+            procs = {}
+            for label, us in (("old", "0"), ("new", new_us)):
+                env = dict(os.environ, **{SLICE_ENV: us})
+                procs[label] = subprocess.Popen(
+                    [sys.executable, __file__, "--latency-child", str(p)],
+                    env=env,
+                    stdout=subprocess.PIPE,
+                    text=True,
                 )
+            outs = {k: pr.communicate()[0] for k, pr in procs.items()}
+            load = 0.5 * (load0 + os.getloadavg()[0])
+            for label, text in outs.items():
+                lines = [ln for ln in text.splitlines() if ln.startswith("LATENCY ")]
+                out = json.loads(lines[-1][8:]) if lines else {"error": "no answer"}
+                if "error" in out:
+                    print(f"  round {rnd} {n:2d} vehicles, {label}: run failed: {out['error']}")
+                    continue
+                for kind, st in out["lat"].items():
+                    pooled.setdefault((n, kind, label), []).append(st)
+                    p99 = 1e3 * st["p99"]
+                    met = "met" if p99 < goals[n] else "NOT met"
+                    print(
+                        f"  round {rnd} {n:2d} vehicles, {label} {kind}: {st['count']:5d}"
+                        f" deliveries  p50 {1e3 * st['p50']:6.2f} ms  p99 {p99:6.2f} ms  max"
+                        f" {1e3 * st['max']:6.1f} ms  (goal p99 < {goals[n]:.0f} ms: {met};"
+                        f" load {load:.1f}; lost {out['lost']})",
+                        flush=True,
+                    )
+    print("  median over rounds (p50 / p99, ms):")
+    for (n, kind, label), sts in sorted(pooled.items()):
+        print(
+            f"  {n:2d} vehicles {kind} {label}: p50 {1e3 * np.median([s['p50'] for s in sts]):6.2f}"
+            f"  p99 {1e3 * np.median([s['p99'] for s in sts]):6.2f}  ({len(sts)} rounds)"
+        )
 
 
 def main() -> None:
@@ -451,8 +497,18 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--no-missions", action="store_true")
     ap.add_argument("--missions-only", action="store_true")
+    ap.add_argument("--latency-only", action="store_true", help="section 5 only")
+    ap.add_argument("--latency-rounds", type=int, default=2)
+    ap.add_argument("--latency-child", help=argparse.SUPPRESS)
     a = ap.parse_args()
+    if a.latency_child:
+        latency_child(a.latency_child)
+        return
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
+    if a.latency_only:
+        latency_rows(a.latency_rounds)
+        print(f"load average {os.getloadavg()[0]:.1f}")
+        return
     if not a.missions_only:
         replica_rows((4, 16, 64) if a.quick else (4, 16, 64, 256))
         checkpoint_rows()
@@ -460,7 +516,7 @@ def main() -> None:
         ch2_rows()
     if not a.no_missions:
         mission_rows(a.quick)
-        latency_rows()
+        latency_rows(a.latency_rounds)
     print(f"load average {os.getloadavg()[0]:.1f}")
 
 
