@@ -101,12 +101,26 @@ def set_slice_ns(tid: int, ns: int) -> bool:
     return libc.syscall(set_, int(tid), ctypes.byref(attr), 0) == 0
 
 
+def custom_slices_supported() -> bool:
+    """Whether this kernel takes a slice a thread asks for (probed on a scratch thread)."""
+    seen: list[bool] = []
+
+    def probe() -> None:
+        tid = threading.get_native_id()
+        seen.append(set_slice_ns(tid, 100_000) and get_slice_ns(tid) == 100_000)
+
+    t = threading.Thread(target=probe, name="slice-probe")
+    t.start()
+    t.join()
+    return bool(seen and seen[0])
+
+
 @contextmanager
-def short_slice() -> Iterator[None]:
-    """The calling thread runs with the short slice inside the block, and gets its own slice
-    back after it: every thread created inside (Zenoh's runtime threads, pump threads)
-    inherits the short one."""
-    us = slice_us()
+def short_slice(enabled: bool = True) -> Iterator[None]:
+    """The calling thread runs with the short slice inside the block (if ``enabled``), and
+    gets its own slice back after it: every thread created inside (Zenoh's runtime threads,
+    pump threads) inherits the short one."""
+    us = slice_us() if enabled else 0
     tid = threading.get_native_id()
     before = get_slice_ns(tid) if us else None
     changed = before is not None and set_slice_ns(tid, us * 1000)

@@ -180,9 +180,12 @@ class ZenohBus:
         lease_ms: int = DEFAULT_LEASE_MS,
         credentials=None,
         tls: dict | None = None,
+        short_slices: bool = False,
     ) -> None:
         """``credentials``: a :class:`refswarm.comms.zenoh_security.Credentials` to present
-        to a router that requires one; ``tls``: a ``transport.link.tls`` block."""
+        to a router that requires one; ``tls``: a ``transport.link.tls`` block;
+        ``short_slices``: Zenoh's threads and the pumps ask for a short scheduler slice
+        (:mod:`refswarm.comms.thread_slice`; real-time runs)."""
         import zenoh  # imported here: the in-process transport never needs it
 
         from refswarm.comms.zenoh_security import client_auth
@@ -202,11 +205,12 @@ class ZenohBus:
         self._publishers: dict[str, object] = {}
         self._closed = False
         self._spawner: tuple | None = None
-        with short_slice():  # Zenoh's threads and the pumps' spawner inherit it
+        self._short = short_slices
+        with short_slice(short_slices):  # Zenoh's threads and the pumps' spawner inherit it
             self.session = zenoh.open(zenoh.Config.from_json5(json.dumps(cfg)))
             if os.environ.get(DELIVERY_ENV, "channel") != "callback":
                 self._spawn(lambda: None, "zenoh-pump-start")  # the spawner, at this priority
-        shorten_zenoh_threads()
+        self._shorten()
 
     def key(self, suffix: str) -> str:
         return f"{self.prefix}/{suffix}"
@@ -224,7 +228,7 @@ class ZenohBus:
             )
             self._publishers[suffix] = pub
             self._declared.append(pub)
-            shorten_zenoh_threads()  # a runtime this declaration started
+            self._shorten()  # a runtime this declaration started
         if attachment is None:
             pub.put(payload)
         else:
@@ -253,7 +257,11 @@ class ZenohBus:
                 on_sample(sample)
 
         self._spawn(pump, f"zenoh-pump {key_expr}")
-        shorten_zenoh_threads()
+        self._shorten()
+
+    def _shorten(self) -> None:
+        if self._short:
+            shorten_zenoh_threads()
 
     def _spawn(self, target: Callable[[], None], name: str) -> None:
         """Start a daemon thread at the priority this session was opened with: a thread
@@ -346,7 +354,7 @@ class EmbeddedRouter:
     ``endpoint`` is the ``tcp/127.0.0.1:PORT`` the vehicles are told to connect to.
     ``security`` (a :class:`refswarm.comms.zenoh_security.RouterSecurity`) turns on Zenoh's
     user/password authentication and access control; ``tls`` is a ``transport.link.tls``
-    block for ``tls/`` endpoints.
+    block for ``tls/`` endpoints; ``short_slices`` as for :class:`ZenohBus`.
     """
 
     def __init__(
@@ -355,6 +363,7 @@ class EmbeddedRouter:
         attempts: int = 5,
         security=None,
         tls: dict | None = None,
+        short_slices: bool = False,
     ) -> None:
         import zenoh
 
@@ -365,7 +374,7 @@ class EmbeddedRouter:
             ep = endpoint or free_tcp_endpoint()
             cfg = session_config("router", listen=[ep], tls=tls, extra=extra)
             try:
-                with short_slice():
+                with short_slice(short_slices):
                     self.session = zenoh.open(zenoh.Config.from_json5(json.dumps(cfg)))
             except Exception as exc:  # noqa: BLE001 - port taken between probe and bind
                 last = exc
@@ -373,7 +382,8 @@ class EmbeddedRouter:
                     break
                 continue
             self.endpoint = ep
-            shorten_zenoh_threads()
+            if short_slices:
+                shorten_zenoh_threads()
             return
         raise RuntimeError(f"could not start the embedded Zenoh router: {last}")
 

@@ -490,7 +490,9 @@ def run_processes(
             if auth:
                 security = RouterSecurity(key, run_id, ids)
             try:
-                router = EmbeddedRouter(listen, security=security, tls=tls)
+                router = EmbeddedRouter(
+                    listen, security=security, tls=tls, short_slices=opts.realtime
+                )
             except RuntimeError as exc:
                 raise LaunchError(str(exc)) from None
             endpoint = router.endpoint
@@ -503,6 +505,7 @@ def run_processes(
                 connect=[endpoint],
                 credentials=credentials(key, run_id, "launcher") if auth else None,
                 tls=tls_from_env(listening=False) if endpoint.startswith("tls/") else None,
+                short_slices=opts.realtime,
             )
         except Exception as exc:  # noqa: BLE001 - zenoh raises ZError
             raise LaunchError(

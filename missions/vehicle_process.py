@@ -310,7 +310,13 @@ def _run_vehicle(args) -> int:
     cred = credentials(key, args.run_id, args.id) if os.environ.get(AUTH_ENV) == "1" else None
     tls = tls_from_env(listening=False) if args.connect.startswith("tls/") else None
     try:
-        bus = ZenohBus(args.run_id, connect=[args.connect], credentials=cred, tls=tls)
+        bus = ZenohBus(
+            args.run_id,
+            connect=[args.connect],
+            credentials=cred,
+            tls=tls,
+            short_slices=args.realtime,  # latency matters in real time only
+        )
     except Exception as exc:  # noqa: BLE001 - zenoh reports bad endpoints as ZError
         print(
             f"refswarm vehicle: cannot open a Zenoh session to {args.connect}: "

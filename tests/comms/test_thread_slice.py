@@ -15,29 +15,16 @@ from refswarm.comms.thread_slice import (
     DEFAULT_SLICE_US,
     SLICE_ENV,
     ZENOH_THREAD_PREFIXES,
+    custom_slices_supported,
     get_slice_ns,
-    set_slice_ns,
 )
 from refswarm.comms.zenoh_session import EmbeddedRouter, ZenohBus
 
 SHORT_NS = DEFAULT_SLICE_US * 1000
 
 
-def _kernel_takes_custom_slices() -> bool:
-    seen = []
-
-    def probe() -> None:
-        tid = threading.get_native_id()
-        seen.append(set_slice_ns(tid, SHORT_NS) and get_slice_ns(tid) == SHORT_NS)
-
-    t = threading.Thread(target=probe)
-    t.start()
-    t.join()
-    return bool(seen and seen[0])
-
-
 pytestmark = pytest.mark.skipif(
-    not _kernel_takes_custom_slices(), reason="needs Linux 6.12+ (EEVDF custom slices)"
+    not custom_slices_supported(), reason="needs Linux 6.12+ (EEVDF custom slices)"
 )
 
 
@@ -55,16 +42,19 @@ def _threads() -> dict[int, tuple[str, int | None]]:
 def test_zenoh_and_pump_threads_get_the_short_slice_and_the_calling_thread_keeps_its_own(
     monkeypatch,
 ):
-    """After a router and a session are open and a sample went through them, every Zenoh
-    runtime thread of the process and the pump that handed the sample over run with the
-    short slice; the thread that opened them (a vehicle's or the launcher's computing
-    thread) has its own slice back."""
+    """After a router and a session of a real-time run are open and a sample went through
+    them, every Zenoh runtime thread of the process and the pump that handed the sample over
+    run with the short slice; the thread that opened them (a vehicle's or the launcher's
+    computing thread) has its own slice back."""
     monkeypatch.delenv(SLICE_ENV, raising=False)
     me = threading.get_native_id()
     mine = get_slice_ns(me)
     assert mine != SHORT_NS
     pumped = []
-    with EmbeddedRouter() as router, ZenohBus("t-slice", connect=[router.endpoint]) as bus:
+    with (
+        EmbeddedRouter(short_slices=True) as router,
+        ZenohBus("t-slice", connect=[router.endpoint], short_slices=True) as bus,
+    ):
         bus.listen(
             bus.key("team/**"),
             lambda s: pumped.append(get_slice_ns(threading.get_native_id())),
@@ -85,10 +75,14 @@ def test_zenoh_and_pump_threads_get_the_short_slice_and_the_calling_thread_keeps
 
 CHILD = textwrap.dedent(
     """
-    import json, os
+    import json, os, sys
     from refswarm.comms.thread_slice import get_slice_ns
     from refswarm.comms.zenoh_session import EmbeddedRouter, ZenohBus
-    with EmbeddedRouter() as r, ZenohBus("t", connect=[r.endpoint]) as b:
+    short = sys.argv[1] == "1"
+    with (
+        EmbeddedRouter(short_slices=short) as r,
+        ZenohBus("t", connect=[r.endpoint], short_slices=short) as b,
+    ):
         b.subscribe("x")
         b.put("x", b"1")
         print(json.dumps([get_slice_ns(int(t)) for t in os.listdir("/proc/self/task")]))
@@ -96,10 +90,16 @@ CHILD = textwrap.dedent(
 )
 
 
-def test_slice_zero_leaves_every_thread_at_the_kernels_default():
-    env = dict(os.environ, **{SLICE_ENV: "0"})
+@pytest.mark.parametrize("short, env", [("0", {}), ("1", {SLICE_ENV: "0"})])
+def test_lockstep_sessions_and_slice_zero_leave_every_thread_at_the_kernels_default(short, env):
+    """Sessions of a lockstep run (``short_slices=False``), or ``REFSWARM_LINK_SLICE_US=0``:
+    no thread of the process asks for a slice."""
     out = subprocess.run(
-        [sys.executable, "-c", CHILD], env=env, capture_output=True, text=True, timeout=120
+        [sys.executable, "-c", CHILD, short],
+        env=dict(os.environ, **env),
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     slices = json.loads(out.stdout.strip().splitlines()[-1])
     assert len(slices) >= 5 and SHORT_NS not in slices

@@ -18,6 +18,12 @@ import pytest
 import zenoh  # noqa: F401  (a hard dependency: a broken install fails, never skips)
 
 from refswarm.comms.messages import Codec, Decision
+from refswarm.comms.thread_slice import (
+    DEFAULT_SLICE_US,
+    ZENOH_THREAD_PREFIXES,
+    custom_slices_supported,
+    get_slice_ns,
+)
 from refswarm.comms.zenoh_session import ZenohBus
 from refswarm.comms.zenoh_transport import make_frame
 from refswarm.missions.build import Overrides
@@ -336,7 +342,19 @@ def test_realtime_follows_the_wall_clock(tmp_path):
     """--realtime: the clock loop takes the mission's duration of wall time (not less), the
     team still agrees, and the wall-clock delivery latency of every message is recorded."""
     ov = Overrides(duration_s=5.0)
-    sc, log, _, fig = run_zenoh("target-detection", ov, tmp=tmp_path, realtime=True)
+    slices: dict = {}
+
+    def on_started(team) -> None:  # the threads carrying messages ask for a short slice
+        for who, pid in [("launcher", os.getpid())] + [(v, p.pid) for v, p in team.procs.items()]:
+            slices[who] = _zenoh_thread_slices(pid)
+
+    sc, log, _, fig = run_zenoh(
+        "target-detection", ov, tmp=tmp_path, realtime=True, on_started=on_started
+    )
+    if custom_slices_supported():
+        assert len(slices) == 5
+        for who, found in slices.items():
+            assert len(found) >= 3 and set(found) == {DEFAULT_SLICE_US * 1000}, (who, found)
     m = sc["metrics"]
     # not less than the mission's duration is the property; above it only measures the load
     # (5.0-5.3 s here idle, 13.4 s beside a second test suite on 2 cores)
@@ -346,6 +364,19 @@ def test_realtime_follows_the_wall_clock(tmp_path):
     assert m["replica_divergence_max_m"] == 0.0
     lat = fig["delivery_latency_s"]["D"]
     assert lat["count"] == 3 and 0 < lat["max"] < 0.5
+
+
+def _zenoh_thread_slices(pid: int) -> list:
+    """The scheduler slices (ns) of process ``pid``'s Zenoh runtime threads."""
+    out = []
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            name = Path(f"/proc/{pid}/task/{tid}/comm").read_text().strip()
+        except OSError:
+            continue
+        if name.startswith(ZENOH_THREAD_PREFIXES):
+            out.append(get_slice_ns(int(tid)))
+    return out
 
 
 def test_a_vehicle_stalled_for_1_5_s_on_a_loaded_machine_is_not_lost(tmp_path):
