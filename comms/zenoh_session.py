@@ -21,6 +21,8 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from refswarm.comms.thread_slice import short_slice, shorten_zenoh_threads
+
 #: How samples reach Python: "channel" (default): Zenoh queues them in a FIFO channel without
 #: the GIL and one pump thread per subscription hands them over; "callback": Zenoh's own
 #: threads call Python, waiting for the GIL while this process computes (and, in the
@@ -192,9 +194,12 @@ class ZenohBus:
         lease_ms: int = DEFAULT_LEASE_MS,
         credentials=None,
         tls: dict | None = None,
+        short_slices: bool = False,
     ) -> None:
         """``credentials``: a :class:`refswarm.comms.zenoh_security.Credentials` to present
-        to a router that requires one; ``tls``: a ``transport.link.tls`` block."""
+        to a router that requires one; ``tls``: a ``transport.link.tls`` block;
+        ``short_slices``: Zenoh's threads and the pumps ask for a short scheduler slice
+        (:mod:`refswarm.comms.thread_slice`; real-time runs)."""
         import zenoh  # imported here: the in-process transport never needs it
 
         from refswarm.comms.zenoh_security import client_auth
@@ -210,13 +215,16 @@ class ZenohBus:
             tls=tls,
         )
         _start_zenoh_log(zenoh)
-        self.session = zenoh.open(zenoh.Config.from_json5(json.dumps(cfg)))
         self._declared: list = []
         self._publishers: dict[str, object] = {}
         self._closed = False
         self._spawner: tuple | None = None
-        if os.environ.get(DELIVERY_ENV, "channel") != "callback":
-            self._spawn(lambda: None, "zenoh-pump-start")  # the spawner, at this priority
+        self._short = short_slices
+        with short_slice(short_slices):  # Zenoh's threads and the pumps' spawner inherit it
+            self.session = zenoh.open(zenoh.Config.from_json5(json.dumps(cfg)))
+            if os.environ.get(DELIVERY_ENV, "channel") != "callback":
+                self._spawn(lambda: None, "zenoh-pump-start")  # the spawner, at this priority
+        self._shorten()
 
     def key(self, suffix: str) -> str:
         return f"{self.prefix}/{suffix}"
@@ -234,6 +242,7 @@ class ZenohBus:
             )
             self._publishers[suffix] = pub
             self._declared.append(pub)
+            self._shorten()  # a runtime this declaration started
         if attachment is None:
             pub.put(payload)
         else:
@@ -262,6 +271,11 @@ class ZenohBus:
                 on_sample(sample)
 
         self._spawn(pump, f"zenoh-pump {key_expr}")
+        self._shorten()
+
+    def _shorten(self) -> None:
+        if self._short:
+            shorten_zenoh_threads()
 
     def _spawn(self, target: Callable[[], None], name: str) -> None:
         """Start a daemon thread at the priority this session was opened with: a thread
@@ -357,7 +371,7 @@ class EmbeddedRouter:
     ``endpoint`` is the ``tcp/127.0.0.1:PORT`` the vehicles are told to connect to.
     ``security`` (a :class:`refswarm.comms.zenoh_security.RouterSecurity`) turns on Zenoh's
     user/password authentication and access control; ``tls`` is a ``transport.link.tls``
-    block for ``tls/`` endpoints.
+    block for ``tls/`` endpoints; ``short_slices`` as for :class:`ZenohBus`.
     """
 
     def __init__(
@@ -366,6 +380,7 @@ class EmbeddedRouter:
         attempts: int = 5,
         security=None,
         tls: dict | None = None,
+        short_slices: bool = False,
     ) -> None:
         import zenoh
 
@@ -376,13 +391,16 @@ class EmbeddedRouter:
             ep = endpoint or free_tcp_endpoint()
             cfg = session_config("router", listen=[ep], tls=tls, extra=extra)
             try:
-                self.session = zenoh.open(zenoh.Config.from_json5(json.dumps(cfg)))
+                with short_slice(short_slices):
+                    self.session = zenoh.open(zenoh.Config.from_json5(json.dumps(cfg)))
             except Exception as exc:  # noqa: BLE001 - port taken between probe and bind
                 last = exc
                 if endpoint:
                     break
                 continue
             self.endpoint = ep
+            if short_slices:
+                shorten_zenoh_threads()
             return
         raise RuntimeError(f"could not start the embedded Zenoh router: {last}")
 
