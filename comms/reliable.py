@@ -64,6 +64,8 @@ REACK = 0x80
 CUMULATIVE = 0x20
 #: Prior of the loss estimate: Beta(1, 4) (mean 0.2) before any copy's fate is known.
 LOSS_PRIOR = (1.0, 4.0)
+#: Most copies a lead asks for (the prior alone and 2 % over 3 receivers ask for 6).
+MAX_COPIES = 16
 
 
 @dataclass
@@ -81,6 +83,9 @@ class LatencyEstimator:
 
     window: int = 16
     miss: float = LEAD_MISS
+    #: "receiver": the posterior mean's miss for one receiver (fewer bytes); "decision": the
+    #: posterior predictive over every receiver, early copies half a round trip apart
+    per: str = "receiver"
     latency: deque = field(default_factory=deque)
     outcomes: deque = field(default_factory=deque)  # (lost, trials)
 
@@ -109,18 +114,41 @@ class LatencyEstimator:
         trials = sum(t for _, t in self.outcomes)
         return (lost + a) / (trials + a + b)
 
-    def copies(self) -> int:
-        """Copies so that a receiver misses all of them with probability <= ``miss``."""
-        p = min(self.loss, 0.95)
-        return max(1, math.ceil(math.log(self.miss) / math.log(p) - 1e-9))
+    def miss_all(self, c: int) -> float:
+        """Posterior predictive probability that one receiver misses ``c`` independent copies:
+        ``E[p^c]`` under Beta(a, b) is ``prod_{i<c} (a + i) / (a + b + i)``.  With few
+        outcomes it is well above ``mean^c`` (the prior alone: 2.9 % for 3 copies, not 0.8 %)."""
+        a, b = LOSS_PRIOR
+        lost = sum(x for x, _ in self.outcomes)
+        trials = sum(t for _, t in self.outcomes)
+        a, b = a + lost, b + trials - lost
+        out = 1.0
+        for i in range(c):
+            out *= (a + i) / (a + b + i)
+        return out
 
-    def lead(self, copy_interval: int, lead_max: int) -> int:
+    def copies(self, receivers: int = 1) -> int:
+        """Copies so that one receiver misses them all with probability <= ``miss`` at the
+        posterior mean loss (``per="receiver"``), or so that the decision misses any of its
+        ``receivers`` with probability <= ``miss`` under the posterior predictive
+        (``per="decision"``, union bound over the receivers)."""
+        if self.per == "receiver":
+            p = min(self.loss, 0.95)
+            return max(1, math.ceil(math.log(self.miss) / math.log(p) - 1e-9))
+        target = self.miss / max(1, receivers)
+        c = 1
+        while c < MAX_COPIES and self.miss_all(c) > target:
+            c += 1
+        return c
+
+    def lead(self, copy_interval: int, lead_max: int, receivers: int = 1) -> int:
         """Lead (ticks) of a decision: one-way latency + (copies - 1) copy intervals, at most
         ``lead_max``; ``lead_max`` while no latency has been measured."""
         d = self.one_way
         if d is None:
             return lead_max
-        return min(lead_max, d + (self.copies() - 1) * copy_interval + 1)
+        gap = copy_interval if self.per == "receiver" else max(copy_interval, d + 1)
+        return min(lead_max, d + (self.copies(receivers) - 1) * gap + 1)
 
 
 @dataclass
@@ -168,6 +196,7 @@ class ReliableChannel:
         reack_s: float = 2.0,
         copy_interval_s: float = 0.5,
         lead_miss: float = LEAD_MISS,
+        lead_miss_per: str = "receiver",
     ) -> None:
         self.ep = endpoint
         self.codec = codec
@@ -187,7 +216,7 @@ class ReliableChannel:
         self._watermark: dict[int, int] = {}  # issuer -> every seq up to it held
         self._above: dict[int, set[int]] = {}  # issuer -> seqs held above the watermark
         self._reacks: set[tuple[int, int, int]] = set()
-        self.estimator = LatencyEstimator(miss=lead_miss)
+        self.estimator = LatencyEstimator(miss=lead_miss, per=lead_miss_per)
         self.overheard: list[Report] = []  # reports to another decision maker, heard anyway
         self._overheard: set[tuple[int, int]] = set()
         self.counters = ChannelCounters()
@@ -223,7 +252,7 @@ class ReliableChannel:
 
     def lead_ticks(self, lead_max: int) -> int:
         """The lead of an automatic-lead decision issued now (see :class:`LatencyEstimator`)."""
-        return self.estimator.lead(self.copy_interval, lead_max)
+        return self.estimator.lead(self.copy_interval, lead_max, len(self.members))
 
     # ---------------------------------------------------------------- sending
     def send(
@@ -245,7 +274,7 @@ class ReliableChannel:
                 self._park(vid, msg)
         self.ep.publish(data, tick)
         if waiting:
-            early = self._early_schedule(tick, due)
+            early = self._early_schedule(tick, due, waiting)
             rto = self._rto()
             self._pending[(kind, msg.issuer, msg.seq)] = _Pending(
                 msg,
@@ -259,7 +288,7 @@ class ReliableChannel:
             )
         return data
 
-    def _early_schedule(self, tick: int, due: int | None) -> list[int]:
+    def _early_schedule(self, tick: int, due: int | None, waiting: set[int]) -> list[int]:
         """Ticks of the early copies of a message due at ``due``: ``copies() - 1`` of them,
         evenly spread (at least ``copy_interval`` apart) over the window in which a copy can
         still arrive by ``due`` (send tick + measured one-way latency <= due)."""
@@ -268,10 +297,14 @@ class ReliableChannel:
         d = self.estimator.one_way
         # latency not measured yet: assume it may take up to half the lead
         window = (due - tick) // 2 if d is None else due - d - tick
-        n = min(self.estimator.copies() - 1, window // self.copy_interval)
+        n = min(self.estimator.copies(len(waiting)) - 1, window // self.copy_interval)
         if n <= 0:
             return []
+        # half a round trip apart where the window allows: copy j + 2 then leaves after the
+        # acks of copy j are back, addressed only to the vehicles that have not acknowledged
         gap = window // n
+        if d is not None and self.estimator.per == "decision":
+            gap = min(max(self.copy_interval, d + 1), gap)
         return [tick + gap * (j + 1) for j in range(n)]
 
     def send_copy(self, msg: Decision, tick: int, to: set[int]) -> None:

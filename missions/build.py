@@ -886,6 +886,7 @@ def build(
             reack_s=L.reack_s,
             copy_interval_s=L.copy_interval_s,
             lead_miss=m.decision_making.lead_miss,
+            lead_miss_per=m.decision_making.lead_miss_per,
         )
         decider = DecisionMaker(
             v.id,

@@ -72,6 +72,27 @@ def test_estimator_lead_is_latency_plus_the_copies_the_loss_needs():
     assert est.copies() > few
     assert est.lead(50, 10_000) == 210 + (est.copies() - 1) * 50 + 1
     assert est.lead(50, 300) == 300
+    est.per = "decision"  # early copies half a round trip apart (211 ticks > 50)
+    assert est.lead(50, 10_000) == 210 + (est.copies() - 1) * 211 + 1
+    assert est.lead(500, 10_000) == 210 + (est.copies() - 1) * 500 + 1
+
+
+def test_copies_count_the_uncertainty_of_the_loss_and_every_receiver():
+    """The prior alone (mean 20 %) asked for 3 copies: at 40 % loss each of 3 receivers then
+    missed all of them with probability 6.4 %, the decision missed one of them in 18 %
+    (target-detection at 40 % / 2 s collided at seeds 7 and 24, its first decision sent before
+    any ack).  The posterior predictive E[p^c] over the 3 receivers asks for 6."""
+    assert LatencyEstimator(miss=0.02).copies(3) == 3  # per receiver, at the prior's mean
+    est = LatencyEstimator(miss=0.02, per="decision")
+    assert abs(est.miss_all(3) - (1 / 5) * (2 / 6) * (3 / 7)) < 1e-12  # > 0.2^3 = 0.008
+    assert est.copies(1) == 4 and est.copies(3) == 6
+    assert 3 * est.miss_all(est.copies(3)) <= 0.02
+    for _ in range(16):
+        est.add_outcome(0, 1)  # a clean link: fewer copies
+    assert est.copies(3) < 6
+    for _ in range(16):
+        est.add_outcome(2, 5)  # 40 % measured: 3 x 0.4^6 = 1.2 % <= 2 % < 3 x 0.4^5 = 3.1 %
+    assert est.copies(3) == 6  # one receiver at 2 % (the old target) asked for 5
 
 
 def test_time_based_gilbert_elliott_bursts_last_seconds_whatever_the_traffic():
@@ -142,8 +163,21 @@ def test_early_copies_before_any_latency_is_measured_leave_in_the_first_half_of_
     _, _, chans = _team(LinkParameters())
     ch = chans[0]
     assert ch.estimator.one_way is None
-    early = ch._early_schedule(1000, 1600)
-    assert len(early) == ch.estimator.copies() - 1 >= 2
+    to = {2, 3, 4}
+    early = ch._early_schedule(1000, 1600, to)
+    assert len(early) == ch.estimator.copies(3) - 1 >= 2
     assert all(1000 < k <= 1300 for k in early)
     ch.estimator.add_latency(200)  # once measured: the window is the stamp minus the latency
-    assert max(ch._early_schedule(1000, 1600)) <= 1400
+    assert max(ch._early_schedule(1000, 1600, to)) <= 1400
+
+
+def test_early_copies_leave_half_a_round_trip_apart_when_the_lead_allows():
+    """Copy j + 2 then leaves after the acks of copy j are back: it goes only to the vehicles
+    that have not acknowledged, and not at all once every one has."""
+    _, _, chans = _team(LinkParameters())
+    ch = chans[0]
+    ch.estimator.per = "decision"
+    ch.estimator.add_latency(100)
+    assert ch._early_schedule(0, 10_000, {2, 3, 4})[:2] == [101, 202]
+    # a lead too short for that: the copies share the window (at least copy_interval apart)
+    assert ch._early_schedule(0, 400, {2, 3, 4}) == [60, 120, 180, 240, 300]

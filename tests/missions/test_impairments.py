@@ -15,8 +15,11 @@ from refswarm.missions.scoring import score
 LIB = Path(__file__).resolve().parents[2] / "missions" / "library"
 
 
-def _run(name: str, **ov):
+def _run(name: str, per: str | None = None, **ov):
     mission, lines, source = load(LIB / f"{name}.yaml")
+    if per is not None:
+        dm = mission.decision_making.model_copy(update={"lead_miss_per": per})
+        mission = mission.model_copy(update={"decision_making": dm})
     return score(run(build(mission, lines, source, Overrides(**ov))))
 
 
@@ -37,7 +40,7 @@ def test_auto_lead_applies_every_decision_on_time_under_2s_delay_and_40pct_loss(
         assert entry["lead_s"] > 2.0
         assert entry["on_time"] == 3 and entry["replayed"] == 0
     assert m["decisions_applied_by_replay"] == 0 and m["decisions_applied_on_time"] == 6
-    assert m["decision_lead_max_s"] <= 6.0  # decision_making.lead_max_s
+    assert m["decision_lead_max_s"] <= 6.0 + 1e-9  # decision_making.lead_max_s
     assert m["replica_divergence_max_m"] == 0
 
 
@@ -86,3 +89,30 @@ def test_time_based_bursts_do_not_swallow_the_repair():
     m = sc["metrics"]
     assert m["decisions"] == 2 and m["decisions_undelivered"] == 0
     assert m["replica_divergence_max_m"] == 0 and m["collisions"] == 0
+
+
+@pytest.mark.parametrize(("seed", "duration"), [(24, 14.0), (7, 25.0)])
+def test_first_decision_reaches_every_vehicle_on_time_at_40pct_loss_and_2s(seed, duration):
+    """The old lead asked for 3 copies (the loss prior's mean, 20 %, one receiver at 2 %): at
+    seed 24 (investigate order at 3.7 s, before any round trip) vehicle 4 missed all three and
+    held it 3 s late, two vehicles came within 0.19 m at 11.8 s while its replica disagreed;
+    at seed 7 (order at 15.6 s, lead 3 s) vehicle 3 held it 8 s late (0.19 m at 24.3 s).  The
+    posterior predictive over the 3 receivers (``lead_miss_per: decision``) asks for 6."""
+    sc, log = _run(
+        "target-detection", "decision", seed=seed, delay_s=2.0, loss="0.4", duration_s=duration
+    )
+    m = sc["metrics"]
+    assert m["collisions"] == 0 and m["min_separation_m"] >= 0.5, m["min_separation_t_s"]
+    first = log["decisions"][0]
+    assert first["on_time"] == 3 and first["replayed"] == 0, first["applied"]
+
+
+@pytest.mark.parametrize("seed", [401, 402])
+def test_auto_lead_on_time_at_40pct_loss_and_2s_at_further_seeds(seed):
+    sc, log = _run(
+        "target-detection", "decision", seed=seed, delay_s=2.0, loss="0.4", duration_s=30
+    )
+    m = sc["metrics"]
+    assert m["collisions"] == 0 and m["min_separation_m"] >= 0.5
+    assert m["decisions_applied_by_replay"] == 0 and m["replica_divergence_max_m"] == 0
+    assert all(e["replayed"] == 0 for e in log["decisions"])
