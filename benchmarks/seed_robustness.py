@@ -7,7 +7,7 @@ Every run is lockstep and in process (same score as over Zenoh), so the table is
         --seeds 1-40 --impairments none,loss20-1s --jobs 2
 
 Impairments: ``none`` (the mission's own link), ``loss20-1s`` (20 % Bernoulli, 1 s delay),
-``loss50-1s``, ``loss40-2s``, ``ge-1s`` (Gilbert-Elliott in time: ge:0.05,0.9,2s,10s, 1 s).
+``loss50-1s``, ``loss40-2s``, ``loss50-5s``, ``ge-1s`` (Gilbert-Elliott in time: ge:0.05,0.9,2s,10s, 1 s).
 For each (mission, impairment) it prints the pass rate, the runs with a collision, the runs
 with a decision applied late (by replay) and the criteria that failed most often.
 """
@@ -30,6 +30,7 @@ IMPAIRMENTS = {
     "loss50-1s": {"delay_s": 1.0, "loss": "0.5"},
     "loss40-2s": {"delay_s": 2.0, "loss": "0.4"},
     "ge-1s": {"delay_s": 1.0, "loss": "ge:0.05,0.9,2s,10s"},
+    "loss50-5s": {"delay_s": 5.0, "loss": "0.5"},
 }
 
 
@@ -41,14 +42,17 @@ def _seeds(text: str) -> list[int]:
     return out
 
 
-def one(job: tuple[str, str, int, float | None]) -> tuple[str, str, int, dict]:
-    name, imp, seed, duration = job
+def one(job: tuple[str, str, int, float | None, str | None]) -> tuple[str, str, int, dict]:
+    name, imp, seed, duration, per = job
     from refswarm.missions.build import Overrides, build
     from refswarm.missions.loader import load
     from refswarm.missions.runner import run
     from refswarm.missions.scoring import score
 
     mission, lines, source = load(LIB / f"{name}.yaml")
+    if per is not None:
+        dm = mission.decision_making.model_copy(update={"lead_miss_per": per})
+        mission = mission.model_copy(update={"decision_making": dm})
     ov = Overrides(seed=seed, duration_s=duration, **IMPAIRMENTS[imp])
     sc, _ = score(run(build(mission, lines, source, ov)))
     m = sc["metrics"]
@@ -72,6 +76,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--impairments", default=",".join(IMPAIRMENTS))
     ap.add_argument("--duration", type=float, default=None, help="shorten every run (s)")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument(
+        "--lead-miss-per",
+        choices=("receiver", "decision"),
+        default=None,
+        help="override decision_making.lead_miss_per (docs/reliable-delivery.md)",
+    )
     args = ap.parse_args(argv)
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     missions = args.missions.split(",")
@@ -81,7 +91,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"unknown impairment {imp!r}; known: {', '.join(IMPAIRMENTS)}", file=sys.stderr)
             return 2
     seeds = _seeds(args.seeds)
-    jobs = [(m, i, s, args.duration) for m in missions for i in imps for s in seeds]
+    jobs = [
+        (m, i, s, args.duration, args.lead_miss_per) for m in missions for i in imps for s in seeds
+    ]
     results: dict[tuple[str, str], list[dict]] = {}
     with Pool(args.jobs) as pool:
         for name, imp, seed, r in pool.imap(one, jobs):
