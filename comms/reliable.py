@@ -27,6 +27,11 @@ that issuer, so one ack that gets through settles the earlier ones whose acks we
 answered only when it is a repair addressed to the receiver and sent after the receiver's
 last ack could have reached the issuer (copy tick - last ack tick >= the copy's own one-way
 latency): that copy proves the ack was lost.  Unaddressed and plain duplicates are silent.
+A vehicle that hears a repair addressed to a teammate whose ack it overheard before the copy
+left (the same test) relays that ack in its next ack set (:data:`RELAY` marker; the lowest
+id that is neither addressee nor issuer): a streak of losses on one link no longer buys a
+repair cycle per lost ack.  Early copies sent before any ack can be back (within one
+retransmission timeout of the first) are the message itself, not a repair naming everyone.
 
 The channel measures, from the ticks carried by ack sets and repairs (the time base is
 shared, docs/ch10-cooperative.md §4.3 rule 1), the one-way link latency and the loss of its copies, and derives
@@ -62,6 +67,12 @@ REACK = 0x80
 #: Flag on an ack-set entry's kind byte: the sender holds every message of that issuer up to
 #: this seq (cumulative; bit 5 is clear in both message kinds, "D" and "R").
 CUMULATIVE = 0x20
+#: Kind byte of an ack-set marker entry ``(holder, RELAY, 0)``: the entries after it, up to the
+#: next marker, are acks *heard from* ``holder`` and relayed (its own ack set did not reach
+#: the issuer, whose repair copy addressed to it proves so).
+RELAY = 0x01
+#: How many vehicles relay one ack (the lowest ids that are neither addressee nor issuer).
+RELAYERS = 1
 #: Prior of the loss estimate: Beta(1, 4) (mean 0.2) before any copy's fate is known.
 LOSS_PRIOR = (1.0, 4.0)
 #: Most copies a lead asks for (the prior alone and 2 % over 3 receivers ask for 6).
@@ -216,6 +227,9 @@ class ReliableChannel:
         self._watermark: dict[int, int] = {}  # issuer -> every seq up to it held
         self._above: dict[int, set[int]] = {}  # issuer -> seqs held above the watermark
         self._reacks: set[tuple[int, int, int]] = set()
+        # (holder, issuer) -> [watermark, seqs held above it, tick of the last ack heard]
+        self._heard: dict[tuple[int, int], list] = {}
+        self._relays: list[tuple[int, int, int, int]] = []  # holder, issuer, kind|flags, seq
         self.estimator = LatencyEstimator(miss=lead_miss, per=lead_miss_per)
         self.overheard: list[Report] = []  # reports to another decision maker, heard anyway
         self._overheard: set[tuple[int, int]] = set()
@@ -335,8 +349,13 @@ class ReliableChannel:
                 p.flagged = True
             if tick < p.next_tick:
                 continue
-            rep = Repair(tuple(sorted(p.waiting)), tick, p.msg)
-            self.ep.publish(self.codec.encode(rep), tick)
+            if p.early and tick >= p.early[0] and tick - p.copies[0] < self._rto():
+                # no ack can be back yet: every addressee still waits and none can be asked to
+                # ack again, so the copy need not name them (the message itself, 7 B less)
+                self.ep.publish(self.codec.encode(p.msg), tick)
+            else:
+                rep = Repair(tuple(sorted(p.waiting)), tick, p.msg)
+                self.ep.publish(self.codec.encode(rep), tick)
             p.copies.append(tick)
             if p.early and tick >= p.early[0]:
                 p.early.pop(0)
@@ -403,6 +422,7 @@ class ReliableChannel:
             if isinstance(msg, Repair):
                 if self.me not in msg.to:
                     self._hold(msg.inner.issuer, msg.inner.seq)
+                    self._relay(msg, tick)
                     continue  # a copy for the vehicles that have not acknowledged
                 copy_tick = unwrap16(msg.tick, tick)
                 self.estimator.add_latency(tick - copy_tick)
@@ -434,24 +454,65 @@ class ReliableChannel:
             return
         sent = unwrap16(msg.tick, tick)
         self.estimator.add_latency(tick - sent)
+        holder = msg.sender
         for issuer, flagged, seq in msg.entries:
+            if flagged == RELAY:
+                holder = issuer  # the entries that follow are acks heard from this vehicle
+                continue
+            if holder == self.me:
+                continue
+            if holder == msg.sender:
+                self._heard_ack(holder, issuer, flagged, seq, sent)
             if issuer != self.me:
                 continue
             if flagged & CUMULATIVE:
                 for key, q in self._pending.items():
-                    if key[2] < seq and msg.sender not in q.acked:
-                        q.acked.add(msg.sender)  # held: its own ack was lost
-                        q.waiting.discard(msg.sender)
+                    if key[2] < seq and holder not in q.acked:
+                        q.acked.add(holder)  # held: its own ack was lost
+                        q.waiting.discard(holder)
             p = self._pending.get((flagged & ~(REACK | CUMULATIVE), issuer, seq))
-            if p is None or msg.sender in p.acked:
+            if p is None or holder in p.acked:
                 continue
-            p.acked.add(msg.sender)
-            p.waiting.discard(msg.sender)
-            if flagged & REACK:
+            p.acked.add(holder)
+            p.waiting.discard(holder)
+            if flagged & REACK or holder != msg.sender:
                 continue  # the receiver held it earlier: says nothing about the copies' fate
             could = [s for s in p.copies if s + self.estimator.min_latency <= sent]
             if could:
                 self.estimator.add_outcome(len(could) - 1, len(could))
+
+    def _heard_ack(self, holder: int, issuer: int, flagged: int, seq: int, sent: int) -> None:
+        """``holder`` acknowledged ``(issuer, seq)`` in an ack set I overheard (sent at ``sent``)."""
+        h = self._heard.setdefault((holder, issuer), [0, set(), sent])
+        if flagged & CUMULATIVE:
+            h[0] = max(h[0], seq)
+        else:
+            h[1].add(seq)
+        h[2] = max(h[2], sent)
+
+    def _relay(self, rep: Repair, tick: int) -> None:
+        """A copy not addressed to me: if I heard one of its addressees acknowledge it before
+        the copy left (copy tick - ack tick >= the copy's latency: its ack was lost on the way
+        to the issuer), relay that ack in my next ack set (one of :data:`RELAYERS` vehicles)."""
+        inner = rep.inner
+        copy_tick = unwrap16(rep.tick, tick)
+        others = sorted((self.members | {self.me}) - set(rep.to) - {inner.issuer})
+        if self.me not in others[:RELAYERS]:
+            return
+        kind = KIND_DECISION if isinstance(inner, Decision) else KIND_REPORT
+        for h in rep.to:
+            heard = self._heard.get((h, inner.issuer))
+            if heard is None or copy_tick - heard[2] < tick - copy_tick:
+                continue
+            if inner.seq <= heard[0]:
+                flagged = kind | CUMULATIVE
+            elif inner.seq in heard[1]:
+                flagged = kind
+            else:
+                continue
+            key = (h, inner.issuer, flagged, inner.seq)
+            if key not in self._relays:  # again for every such copy: the relay was lost too
+                self._relays.append(key)
 
     def _hold(self, issuer: int, seq: int) -> None:
         """Record that I hold message ``seq`` of ``issuer`` (for the cumulative flag)."""
@@ -473,7 +534,7 @@ class ReliableChannel:
         self._seen[key] = tick
 
     def _flush_acks(self, tick: int) -> None:
-        if not self._acks:
+        if not self._acks and not self._relays:
             return
         entries = tuple(
             (
@@ -486,6 +547,12 @@ class ReliableChannel:
             for kind, issuer, seq in self._acks[:255]
         )
         self._acks = self._acks[255:]
+        relayed: list[tuple[int, int, int]] = []
+        for holder in sorted({r[0] for r in self._relays}):
+            relayed.append((holder, RELAY, 0))
+            relayed += [(i, f, q) for h, i, f, q in self._relays if h == holder]
+        self._relays = []
+        entries = (entries + tuple(relayed))[:255]
         self._reacks.clear()
         self.ep.publish(self.codec.encode(AckSet(self.me, tick, entries)), tick)
         self.counters.acks_sent += 1
@@ -493,4 +560,4 @@ class ReliableChannel:
             self._flush_acks(tick)
 
 
-__all__ = ["CUMULATIVE", "REACK", "ChannelCounters", "LatencyEstimator", "ReliableChannel"]
+__all__ = ["CUMULATIVE", "REACK", "RELAY", "ChannelCounters", "LatencyEstimator", "ReliableChannel"]

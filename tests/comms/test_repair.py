@@ -181,3 +181,61 @@ def test_early_copies_leave_half_a_round_trip_apart_when_the_lead_allows():
     assert ch._early_schedule(0, 10_000, {2, 3, 4})[:2] == [101, 202]
     # a lead too short for that: the copies share the window (at least copy_interval apart)
     assert ch._early_schedule(0, 400, {2, 3, 4}) == [60, 120, 180, 240, 300]
+
+
+def test_a_teammate_relays_an_ack_the_issuer_lost():
+    """4 -> 1 is cut for 10 s (a streak of lost acks, as at seeds 3 and 10 at 20 % loss):
+    vehicle 1 repaired the decision to vehicle 4, which held it, every 1-4 s until the cut
+    ended (35 B a copy, 17 B a repeated ack).  Vehicle 2 (the lowest id neither addressee nor
+    issuer) heard 4's ack; the first copy addressed to 4 alone proves 1 did not, and 2 relays
+    it (a 4 B marker and a 4 B entry in an ack set)."""
+    cut = Cut(0.0, 10.0, frozenset({4}), frozenset({1}), one_way=True)
+    bus, codec, chans = _team(LinkParameters(0.5), cuts=(cut,))
+    sent = []
+    orig = bus._publish
+
+    def spy(src, data, tick):
+        sent.append((tick, src, codec.decode(data)))
+        orig(src, data, tick)
+
+    bus._publish = spy
+    chans[0].send(Decision(1, chans[0].next_seq(), 2, 0), 0)
+    got = _run(chans, 900)
+    assert all(len(got[i]) == 1 for i in (2, 3, 4))
+    assert chans[0].unacknowledged == 0  # settled long before the cut ends (9 s)
+    to_4 = [t for t, s, m in sent if isinstance(m, Repair) and m.to == (4,)]
+    assert len(to_4) == 1, to_4  # old: still unacknowledged at 9 s, a copy every 1-4 s
+    relays = [m for t, s, m in sent if type(m).__name__ == "AckSet" and s == 2]
+    assert any(e == (4, 0x01, 0) for m in relays for e in m.entries)
+
+
+def test_early_copies_before_any_ack_can_return_are_the_message_itself():
+    """An early copy sent within one round trip of the first names nobody: no ack is back
+    yet, so it would name every addressee, and none of them can be asked to ack again.  It
+    is the decision itself (30 B, not a 37 B repair); later copies are addressed repairs."""
+    cut = Cut(0.0, 2.5, frozenset({1}), frozenset({3}), one_way=True)
+    bus, codec, chans = _team(LinkParameters(1.0), cuts=(cut,))
+    sent = []
+    orig = bus._publish
+
+    def spy(src, data, tick):
+        sent.append((tick, src, len(data), codec.decode(data)))
+        orig(src, data, tick)
+
+    bus._publish = spy
+    chans[0].estimator.add_latency(100)
+    dec = Decision(1, chans[0].next_seq(), 2, 300, 0, (8.0, -27.0), (2, 3))
+    chans[0].send(dec, 0, due=300)
+    got = _run(chans, 700)
+    assert all(len(got[i]) == 1 for i in (2, 3, 4))
+    mine = [(t, n, m) for t, s, n, m in sent if s == 1]
+    assert [(t, type(m).__name__) for t, _, m in mine[:3]] == [
+        (0, "Decision"),
+        (100, "Decision"),
+        (200, "Decision"),
+    ]
+    assert mine[0][1] == mine[1][1] == mine[2][1] == 30
+    later = [m for _, _, m in mine[3:]]
+    assert later and all(isinstance(m, Repair) and m.to == (3,) for m in later)
+    acks = [s for t, s, n, m in sent if type(m).__name__ == "AckSet"]
+    assert sorted(acks) == [2, 3, 4]  # the plain copies asked nobody to ack again

@@ -74,6 +74,18 @@ def test_bandwidth_saving_100x_under_20pct_loss_at_seeds_that_fell_short(seed):
     assert m["bandwidth_saving"] >= 100, m["comm_bytes"]
 
 
+@pytest.mark.parametrize("seed", [3, 10])
+def test_bandwidth_saving_100x_under_20pct_loss_through_a_streak_of_lost_acks(seed):
+    """Seeds 3 and 10 saved 91x and 84x (671 and 732 B): vehicle 4's acks to the Master were
+    lost 4-6 times in a row and each cycle repaired a decision it held (27-35 B + a 17 B
+    repeated ack).  A teammate that heard vehicle 4's ack relays it, and the early copies
+    before any ack can return are the bare decision (7 B less each)."""
+    sc, _ = _run("target-detection", seed=seed, delay_s=1.0, loss="0.2")
+    m = sc["metrics"]
+    assert m["decisions_undelivered"] == 0 and m["collisions"] == 0
+    assert m["bandwidth_saving"] >= 100, m["comm_bytes"]
+
+
 def test_bandwidth_saving_at_least_40x_under_50pct_loss():
     sc, _ = _run("target-detection", seed=301, delay_s=1.0, loss="0.5")
     m = sc["metrics"]
