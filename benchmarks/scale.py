@@ -63,9 +63,11 @@ def cpu_per_call(fn, budget_s: float = 0.6, min_calls: int = 5) -> float:
     return (time.process_time() - t0) / calls
 
 
-def replica_rows(sizes) -> None:
+def replica_rows(sizes, before: str | None = None) -> None:
     from kernel_revision import BEFORE_PAIR_LIST, previous_step
     from replica_step import make_plan
+
+    before = before or BEFORE_PAIR_LIST
 
     print(
         "== 1. replica RK4 step, dt_ref = 0.01 s (CPU per step; 3 interleaved rounds, best):"
@@ -78,8 +80,8 @@ def replica_rows(sizes) -> None:
         "  goal"
     )
     print(
-        f"  (before: the compiled step of {BEFORE_PAIR_LIST}, no pair list, scalar pair loop,"
-        " same run; gain = before / compiled)"
+        f"  (before: the compiled step of {before} (default: {BEFORE_PAIR_LIST}, no pair list,"
+        " scalar pair loop), same run; gain = before / compiled)"
     )
     goals = {4: "<= 5 us", 64: "<= 50 us", 256: "<= 333 us (30x)"}
     for n in sizes:
@@ -99,7 +101,7 @@ def replica_rows(sizes) -> None:
             bat.advance_to(bat.k + 100)  # noqa: B023
 
         prev = Replica(plan, 10)
-        prev_step = previous_step(prev)
+        prev_step = previous_step(prev, before)
         prev_step()
         old, new, many, before = [], [], [], []
         for _ in range(3):
@@ -451,10 +453,11 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--no-missions", action="store_true")
     ap.add_argument("--missions-only", action="store_true")
+    ap.add_argument("--before", help="git revision of the 'before' replica kernel (section 1)")
     a = ap.parse_args()
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     if not a.missions_only:
-        replica_rows((4, 16, 64) if a.quick else (4, 16, 64, 256))
+        replica_rows((4, 16, 64) if a.quick else (4, 16, 64, 256), a.before)
         checkpoint_rows()
         kind_rows()
         ch2_rows()

@@ -126,7 +126,7 @@ class ReferenceParameters:
 #: Skin of the pair list (:func:`_build_pairs`), as a fraction of the largest interaction
 #: radius: the list holds the pairs closer than ``(1 + PAIR_SKIN) r_max`` when it was built and
 #: stays valid while no reference has moved more than ``0.45 PAIR_SKIN r_max`` since.
-PAIR_SKIN = 1.0 / 6.0
+PAIR_SKIN = 1.0 / 24.0
 
 
 @kernel
@@ -145,17 +145,24 @@ def _build_pairs(pos, r2list, ref, plist):  # pragma: no cover - compiled
     ``plist`` that hold the ``j > i``, ascending, with ``|pos_i - pos_j|^2 < r2list`` (or
     not comparable: NaN); ``ref`` receives ``pos`` (where the list was built)."""
     n, dim = pos.shape
+    three = dim == 3
     c = n + 1
     plist[0] = c
     for i in range(n):
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        zi = pos[i, 2] if three else 0.0
+        # branch-free: every j is written, the count advances only for a listed one (the
+        # slot ``c`` is always inside ``plist``: at most one entry per pair before it)
         for j in range(i + 1, n):
-            d2 = 0.0
-            for k in range(dim):
-                e = pos[i, k] - pos[j, k]
-                d2 += e * e
-            if not d2 >= r2list:
-                plist[c] = j
-                c += 1
+            ex = xi - pos[j, 0]
+            ey = yi - pos[j, 1]
+            d2 = ex * ex + ey * ey
+            if three:
+                ez = zi - pos[j, 2]
+                d2 += ez * ez
+            plist[c] = j
+            c += 0 if d2 >= r2list else 1
         plist[i + 1] = c
     for i in range(n):
         for k in range(dim):
@@ -203,13 +210,32 @@ def _refresh_pairs(pos, fpar, ref, plist):  # pragma: no cover - compiled
 
 
 #: number of scratch rows of the pair kernel (:func:`pair_scratch`)
-PAIR_ROWS = 9
+PAIR_ROWS = 10
+#: the scratch row flagging the rows ``i`` whose pairs ``j > i`` are all unmasked
+_FULL_ROW = 9
 
 
 def pair_scratch(n: int) -> np.ndarray:
     """The pair kernel's scratch, ``(PAIR_ROWS, n)`` zeros: the rows ``pos_i - pos_j`` (3),
-    ``vel_i - vel_j`` (3), ``beta_ij``, the mask, the weights (no rows below ``LIST_MIN_N``)."""
+    ``vel_i - vel_j`` (3), ``beta_ij``, the mask, the weights, and the unmasked-row flags of
+    :func:`_flag_full_rows` (all 0: every row reads the mask; no rows below ``LIST_MIN_N``)."""
     return np.zeros((PAIR_ROWS, n if n >= LIST_MIN_N else 0))
+
+
+@kernel(inline=True)
+def _flag_full_rows(mask, scr):  # pragma: no cover - compiled
+    """``scr[_FULL_ROW, i] = 1`` if every pair ``(i, j > i)`` is unmasked, else 0: such a row
+    skips the mask (the same bits: a mask of ones selects every weight).  Once per call of a
+    kernel whose mask is fixed for the call; an integer count, so the loop vectorises."""
+    n = mask.shape[0]
+    if scr.shape[1] < n:
+        return
+    flags = scr[_FULL_ROW]
+    for i in range(n):
+        c = 0
+        for j in range(i + 1, n):
+            c += 1 if mask[i, j] else 0
+        flags[i] = 1.0 if c == n - i - 1 else 0.0
 
 
 #: rows with fewer listed pairs than this take the scalar per-pair form (same bits)
@@ -298,8 +324,9 @@ def _pair_forces(
     pairs ``i < j``, ``j`` ascending, each pair's force added to row ``i`` and subtracted from
     row ``j``, so row ``i`` sums ``j = 0, 1, ..., n - 1`` in that order.  A listed pair out of
     range adds an exact zero (``out`` never holds ``-0.0``: see :func:`_acceleration`), so the
-    list changes no bit.  (One function body: numba reference-counts the arrays passed to a
-    call, which per row would cost more than the row.)
+    list changes no bit.  A row that ``scr``'s flags (:func:`_flag_full_rows`) mark as fully
+    unmasked does not read the mask.  (One function body: numba reference-counts the arrays
+    passed to a call, which per row would cost more than the row.)
     """
     n, dim = pos.shape
     three = dim == 3
@@ -344,6 +371,7 @@ def _pair_forces(
     bij = scr[6]
     mij = scr[7]
     w = scr[8]
+    full = scr[_FULL_ROW]
     for i in range(n):
         s0 = plist[i]
         m = plist[i + 1] - s0
@@ -370,15 +398,26 @@ def _pair_forces(
                 out,
             )
             continue
-        # gather row i's listed pairs
         xi = pos[i, 0]
         yi = pos[i, 1]
         for q in range(m):
             j = plist[s0 + q]
             dx[q] = xi - pos[j, 0]
             dy[q] = yi - pos[j, 1]
-            mij[q] = 1.0 if mask[i, j] else 0.0
-        if fast:
+        if fast and full[i] != 0.0:
+            # the common row: shared beta, 2-D, no damping, nothing masked
+            for q in range(m):
+                ex = dx[q]
+                ey = dy[q]
+                d2 = ex * ex + ey * ey
+                iv = 1.0 / max(math.sqrt(d2), D_FLOOR)
+                inv2 = iv * iv
+                inv6 = inv2 * inv2 * inv2
+                f = (inv6 * (alpha + b * inv6) - shift) * iv
+                w[q] = f if d2 < rcut2 else 0.0
+        elif fast:
+            for q in range(m):
+                mij[q] = 1.0 if mask[i, plist[s0 + q]] else 0.0
             for q in range(m):
                 ex = dx[q]
                 ey = dy[q]
@@ -389,6 +428,8 @@ def _pair_forces(
                 f = (inv6 * (alpha + b * inv6) - shift) * iv
                 w[q] = f if (d2 < rcut2) & (mij[q] != 0.0) else 0.0
         else:
+            for q in range(m):
+                mij[q] = 1.0 if mask[i, plist[s0 + q]] else 0.0
             if three:
                 zi = pos[i, 2]
                 for q in range(m):
@@ -697,6 +738,7 @@ def team_steps(
     Xs = np.empty((n, m))
     acc = np.empty((n, dim))
     sc = np.zeros((PAIR_ROWS, n if n >= LIST_MIN_N else 0))
+    _flag_full_rows(mask, sc)
     nb = 1 if ramp[_S_MODE] == 0.0 else n
     betas = np.empty((3, nb, nb))
     for step in range(nsteps):

@@ -137,3 +137,69 @@ def test_replicas_with_different_list_histories_stay_bit_identical():
     assert np.array_equal(a.X, b.X)
     assert np.array_equal(a.X, c.X)
     assert np.array_equal(a.acc, c.acc)
+
+
+def test_unmasked_rows_are_flagged_and_skip_the_mask_with_the_same_bits():
+    """A call's mask is read once (:func:`_flag_full_rows`): rows whose pairs ``j > i`` are
+    all unmasked skip it; flagged or not, the forces are the scalar per-pair form's bits."""
+    rng = np.random.default_rng(17)
+    params, X, _ = random_team(rng, N, 2, False, False, 0)  # the fast row: 2-D, shared beta
+    pos = np.ascontiguousarray(X[:, :2])
+    vel = np.zeros_like(pos)
+    beta = np.full((1, 1), 0.5)
+    mask = ~np.eye(N, dtype=bool)
+    mask[5, :] = mask[:, 5] = False  # vehicle 5 lost
+    mask[20, 31] = mask[31, 20] = False  # and one pair masked
+    pref, plist = tr.pair_list(N, 2)
+    tr._build_pairs(pos, ((1.0 + tr.PAIR_SKIN) * 6.0) ** 2, pref, plist)
+    flagged = tr.pair_scratch(N)
+    tr._flag_full_rows(mask, flagged)
+    want_flags = np.ones(N)
+    want_flags[:6] = 0.0  # every row up to 5 has the lost vehicle as a partner
+    want_flags[20] = 0.0
+    assert np.array_equal(flagged[tr._FULL_ROW], want_flags)
+    got = np.zeros((N, 2))
+    tr._pair_forces(pos, vel, -0.5, beta, 6.0, 0.0, 1.0, mask, plist, flagged, got)
+    unflagged = np.zeros((N, 2))
+    tr._pair_forces(pos, vel, -0.5, beta, 6.0, 0.0, 1.0, mask, plist, tr.pair_scratch(N), unflagged)
+    want = np.zeros((N, 2))
+    rc6 = (1.0 / 36.0) ** 3
+    for i in range(N):
+        s0, m = plist[i], plist[i + 1] - plist[i]
+        tr._short_row(
+            i, s0, m, False, pos, vel, -0.5, beta, 0.5, -0.5 * rc6 + 0.5 * rc6 * rc6, rc6,
+            36.0, 0.0, 1.0, mask, plist, want,
+        )  # fmt: skip
+    long_flagged = sum(
+        want_flags[i] == 1.0 and plist[i + 1] - plist[i] >= tr.SHORT_ROW for i in range(N)
+    )
+    assert long_flagged > N // 4
+    assert np.array_equal(got, want)
+    assert np.array_equal(unflagged, want)
+    # a flag on a row that has a masked pair would add that pair: the flags matter
+    wrong = flagged.copy()
+    wrong[tr._FULL_ROW, 20] = 1.0
+    bad = np.zeros((N, 2))
+    tr._pair_forces(pos, vel, -0.5, beta, 6.0, 0.0, 1.0, mask, plist, wrong, bad)
+    assert not np.array_equal(bad, want)
+
+
+def test_replica_steps_equal_the_unflagged_step_kernel_bit_for_bit():
+    """``team_steps`` (flags its unmasked rows) against ``rk4_kernel`` (reads the mask on every
+    row), on the fast row's team with a lost vehicle: the same states, bit for bit."""
+    rng = np.random.default_rng(23)
+    plan = _plan(rng, N, 2, False, False, 2)
+    rep = Replica(plan, 50)
+    M = rep.state
+    M.active[7] = False
+    M._refresh()
+    h = plan.dt
+    X = plan.X0.copy()
+    for k in range(20):
+        times = (k * h, k * h + 0.5 * h, (k + 1) * h)
+        des = np.ascontiguousarray(np.stack([np.stack(M.desired(t)) for t in times]))
+        betas = np.stack([tr._beta_array(M.beta(t)) for t in times])
+        X, acc = tr.team_rk4_step(X, h, des, plan.params, betas, M.pair_mask, plan.obstacles)
+        rep.step()
+        assert np.array_equal(rep.X, X)
+        assert np.array_equal(rep.acc, acc)
