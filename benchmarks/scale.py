@@ -63,11 +63,11 @@ def cpu_per_call(fn, budget_s: float = 0.6, min_calls: int = 5) -> float:
     return (time.process_time() - t0) / calls
 
 
-def replica_rows(sizes, before: str | None = None) -> None:
+def replica_rows(sizes, rev: str | None = None) -> None:
     from kernel_revision import BEFORE_PAIR_LIST, previous_step
     from replica_step import make_plan
 
-    before = before or BEFORE_PAIR_LIST
+    rev = rev or BEFORE_PAIR_LIST
 
     print(
         "== 1. replica RK4 step, dt_ref = 0.01 s (CPU per step; 3 interleaved rounds, best):"
@@ -80,7 +80,7 @@ def replica_rows(sizes, before: str | None = None) -> None:
         "  goal"
     )
     print(
-        f"  (before: the compiled step of {before} (default: {BEFORE_PAIR_LIST}, no pair list,"
+        f"  (before: the compiled step of {rev} (default: {BEFORE_PAIR_LIST}, no pair list,"
         " scalar pair loop), same run; gain = before / compiled)"
     )
     goals = {4: "<= 5 us", 64: "<= 50 us", 256: "<= 333 us (30x)"}
@@ -101,7 +101,7 @@ def replica_rows(sizes, before: str | None = None) -> None:
             bat.advance_to(bat.k + 100)  # noqa: B023
 
         prev = Replica(plan, 10)
-        prev_step = previous_step(prev, before)
+        prev_step = previous_step(prev, rev)
         prev_step()
         old, new, many, before = [], [], [], []
         for _ in range(3):
