@@ -51,11 +51,12 @@ BLOCK_WAIT_BEFORE_CLOSE_US = 120_000_000
 #: A shared-memory chunk is invalidated by a watchdog if the receiving thread has not mapped
 #: it within about 0.1-0.2 s, and the message is then dropped silently (no error, no counter:
 #: zenoh issue 2628).  With the default, 6 of 51 64-vehicle runs beside a CPU hog lost a
-#: vehicle's ground truth of a batch that way (its small acknowledgement arrived): the false
-#: losses of docs/performance.md.  Only the final summaries (megabytes, re-sent every 2 s
-#: until the launcher confirms them) are this large; with shared memory off altogether, 63 of
-#: 64 summaries did not arrive within 30 s over TCP through the router.
-SHARED_MEMORY_THRESHOLD = 1 << 20
+#: vehicle's ground truth of a batch that way (a few kB; its small acknowledgement arrived):
+#: the false losses of docs/performance.md.  A batch's truth stays below 64 kB; the final
+#: summaries (replica histories, 0.1-10 MB, re-sent every 2 s until the launcher confirms
+#: them) keep shared memory: over TCP, 64 of them at once through the router did not arrive
+#: within 30 s.
+SHARED_MEMORY_THRESHOLD = 64 * 1024
 
 #: Set to a Zenoh log filter (for example ``warn`` or ``zenoh_transport=debug``) to have
 #: every refswarm process print Zenoh's own log (transport closures, reconnections).

@@ -884,7 +884,11 @@ def run_processes(
         stats["zenoh_links_closed"] = sorted(int(v) for v in relinked)
         clock_stats.update(stats)
         # ---------------------------------------------------------------- summaries
-        if _collect(clock_tx, truths, take, records, dead, SUMMARY_TIMEOUT_S, signals):
+        sizes: list[int] = []
+        missing = _collect(clock_tx, truths, take, records, dead, SUMMARY_TIMEOUT_S, signals, sizes)
+        if sizes:  # bytes of one summary, smallest and largest (docs/performance.md)
+            clock_stats["summary_bytes"] = [min(sizes), max(sizes)]
+        if missing:
             missing = sorted(v for v in ids if v not in dead and not records[v].have_summary)
             print(
                 f"refswarm: vehicles {missing} sent no summary within {SUMMARY_TIMEOUT_S:.0f} s: "
@@ -987,7 +991,7 @@ def _load_summary(record: VehicleRecord, head: dict, arrays: dict) -> bool:
     return True
 
 
-def _collect(clock_tx, inbox, take, records, dead, timeout_s, signals) -> bool:
+def _collect(clock_tx, inbox, take, records, dead, timeout_s, signals, sizes=None) -> bool:
     """Ask for the summaries (``stop``) and take them for ``timeout_s`` at most; then ``bye``.
     True if a live vehicle's summary is still missing."""
     clock_tx.send({"type": "stop"})
@@ -1009,6 +1013,8 @@ def _collect(clock_tx, inbox, take, records, dead, timeout_s, signals) -> bool:
             if channel == "truth" and head["type"] == "summary" and vid in expect:
                 if _load_summary(records[vid], head, arr):
                     expect.discard(vid)
+                    if sizes is not None:
+                        sizes.append(len(item.payload))
     clock_tx.send({"type": "bye"})
     return bool(expect)
 
