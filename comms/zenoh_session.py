@@ -37,15 +37,13 @@ CHANNEL_CAPACITY = 1 << 20
 #: by the launcher (process exit, deadline), not by liveliness.
 DEFAULT_LEASE_MS = 10_000
 
-#: How long (us) a reliable, blocking message may wait for room in a link's queue before Zenoh
-#: *closes the transport* (``congestion_control.block.wait_before_close``; Zenoh's default is
-#: 5 s).  A closed transport loses every message queued or sent until the session reconnects,
-#: and the peer never learns which: a reader stopped for 6.5 s lost all but 40 of 41,251
-#: messages with the default (tests/comms/test_zenoh_session.py), and with a 20 ms wait the
-#: 64-vehicle run lost vehicles that were only slow to read (docs/performance.md).  Longer
-#: than the lease and than the launcher's answer cap, so a dead or frozen peer is closed by
-#: the lease (silence) and a slow one is waited for.
-BLOCK_WAIT_BEFORE_CLOSE_US = 120_000_000
+#: Zenoh's own ``congestion_control.block.wait_before_close`` (5 s: a link whose queue stays
+#: full that long is closed, and what it carried is lost) is kept.  120 s was tried: a reader
+#: stopped for 6.5 s then lost nothing, but in the test suite the launcher's process (its
+#: embedded router and its own session share one Zenoh runtime) stalled while 64 vehicles sent
+#: their summaries: 63 of 64 did not arrive, and later runs in that process got no Zenoh
+#: service at all (docs/performance.md).  A message lost with a closed link is asked for again
+#: (the launcher's re-ask, the vehicles' re-sent summaries).
 
 #: Messages above this size (bytes) travel through Zenoh's shared memory (its default: 3 kB).
 #: A shared-memory chunk is invalidated by a watchdog if the receiving thread has not mapped
@@ -95,11 +93,6 @@ def session_config(
             "link": {
                 "tx": {
                     "lease": int(lease_ms),
-                    "queue": {
-                        "congestion_control": {
-                            "block": {"wait_before_close": BLOCK_WAIT_BEFORE_CLOSE_US}
-                        }
-                    },
                 }
             },
             "shared_memory": {

@@ -380,7 +380,9 @@ def test_realtime_follows_the_wall_clock(tmp_path):
     assert m["decisions"] == 1 and m["decisions_undelivered"] == 0
     assert m["replica_divergence_max_m"] == 0.0
     lat = fig["delivery_latency_s"]["D"]
-    assert lat["count"] == 3 and 0 < lat["max"] < 0.5
+    # every receiver got the decision (3), and its early copies, sent as the bare decision
+    # before any ack can return (docs/reliable-delivery.md), count as deliveries too
+    assert lat["count"] >= 3 and 0 < lat["max"] < 0.5
 
 
 def _zenoh_thread_slices(pid: int) -> list:
