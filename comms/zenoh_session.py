@@ -39,8 +39,8 @@ DEFAULT_LEASE_MS = 10_000
 
 #: Zenoh's own ``congestion_control.block.wait_before_close`` (5 s: a link whose queue stays
 #: full that long is closed, and what it carried is lost) is kept.  120 s was tried: a reader
-#: stopped for 6.5 s then lost nothing, but in the test suite the launcher's process (its
-#: embedded router and its own session share one Zenoh runtime) stalled while 64 vehicles sent
+#: stopped for 6.5 s then lost nothing, but in the test suite the launcher's process (probably
+#: because its router and its own session share one Zenoh runtime) stalled while 64 vehicles sent
 #: their summaries: 63 of 64 did not arrive, and later runs in that process got no Zenoh
 #: service at all (docs/performance.md).  A message lost with a closed link is asked for again
 #: (the launcher's re-ask, the vehicles' re-sent summaries).
