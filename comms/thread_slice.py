@@ -75,24 +75,28 @@ def slice_us() -> int:
 
 def get_slice_ns(tid: int) -> int | None:
     """Thread ``tid``'s slice (ns) as the kernel reports it, or None where it cannot say."""
+    attr = _get_attr(tid)
+    return None if attr is None else int(attr.sched_runtime)
+
+
+def _get_attr(tid: int):
+    """Thread ``tid``'s ``sched_attr``, or None where the kernel cannot say."""
     if _SYS is None:
         return None
     libc, _, get = _SYS
     attr = _SchedAttr()
     if libc.syscall(get, int(tid), ctypes.byref(attr), ctypes.sizeof(attr), 0) != 0:
         return None
-    return int(attr.sched_runtime)
+    return attr
 
 
 def set_slice_ns(tid: int, ns: int) -> bool:
     """Ask for slice ``ns`` (0: the default) for thread ``tid`` of this process, keeping its
     policy (``SCHED_OTHER`` only) and ``nice``.  True if the kernel accepted it."""
-    if _SYS is None:
+    attr = _get_attr(tid)
+    if attr is None:
         return False
-    libc, set_, get = _SYS
-    attr = _SchedAttr()
-    if libc.syscall(get, int(tid), ctypes.byref(attr), ctypes.sizeof(attr), 0) != 0:
-        return False
+    libc, set_, _ = _SYS
     if attr.sched_policy != 0:  # SCHED_OTHER only: never touch a batch, idle or RT thread
         return False
     attr.size = ctypes.sizeof(attr)

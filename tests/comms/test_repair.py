@@ -17,6 +17,19 @@ def _team(params, cuts=(), n=4, seed=1):
     return bus, codec, chans
 
 
+def _spy(bus, codec) -> list:
+    """Every frame the team publishes from now on, as ``(tick, sender, decoded message)``."""
+    sent: list = []
+    orig = bus._publish
+
+    def spy(src, data, tick):
+        sent.append((tick, src, codec.decode(data)))
+        orig(src, data, tick)
+
+    bus._publish = spy
+    return sent
+
+
 def _run(chans, ticks, t0=0):
     got = {c.me: [] for c in chans}
     for k in range(t0, t0 + ticks):
@@ -136,14 +149,7 @@ def test_a_cumulative_ack_settles_an_earlier_message_whose_acks_were_lost():
     stops repairing A at 2.2 s; before, A was repaired again at 3.0 s and acked at 4.0 s."""
     cut = Cut(0.0, 1.6, frozenset({3}), frozenset({1}), one_way=True)
     bus, codec, chans = _team(LinkParameters(0.5), cuts=(cut,))
-    sent = []
-    orig = bus._publish
-
-    def spy(src, data, tick):
-        sent.append((tick, src, codec.decode(data)))
-        orig(src, data, tick)
-
-    bus._publish = spy
+    sent = _spy(bus, codec)
     a = Decision(1, chans[0].next_seq(), 2, 0)
     chans[0].send(a, 0)
     first = _run(chans, 120)
@@ -191,14 +197,7 @@ def test_a_teammate_relays_an_ack_the_issuer_lost():
     it (a 4 B marker and a 4 B entry in an ack set)."""
     cut = Cut(0.0, 10.0, frozenset({4}), frozenset({1}), one_way=True)
     bus, codec, chans = _team(LinkParameters(0.5), cuts=(cut,))
-    sent = []
-    orig = bus._publish
-
-    def spy(src, data, tick):
-        sent.append((tick, src, codec.decode(data)))
-        orig(src, data, tick)
-
-    bus._publish = spy
+    sent = _spy(bus, codec)
     chans[0].send(Decision(1, chans[0].next_seq(), 2, 0), 0)
     got = _run(chans, 900)
     assert all(len(got[i]) == 1 for i in (2, 3, 4))
