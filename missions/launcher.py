@@ -696,7 +696,6 @@ def run_processes(
         cpu = _Progress(team.procs)
 
         stacked: set[int] = set()
-        last_answer: dict[int, tuple] = {}
 
         def declare_lost(vid: int, tick: int, why: str) -> None:
             dead.add(vid)
@@ -752,7 +751,6 @@ def run_processes(
                     if got is None:
                         continue
                     channel, vid, head, arr = got
-                    last_answer[vid] = (channel, head.get("batch"))
                     if channel == "truth" and head["type"] == "summary":
                         _load_summary(records[vid], head, arr)  # left on a signal of its own
                         continue
@@ -799,9 +797,11 @@ def run_processes(
                         cap = max(opts.answer_timeout_s, 3 * limit)
                         if waited < cap and cpu.busy_within(vid, now, limit):
                             continue  # computing: waiting its turn, not dead
+                        have = ["ack"] if vid in acked else []
+                        have += ["truth"] if K in truth_buf[vid] else []
                         why = (
                             f"no answer within {waited:.1f} s to batch {batch} (to tick {K}; "
-                            f"its last answer: {last_answer.get(vid)})"
+                            f"received of it: {have or 'nothing'})"
                         )
                         drops = team.drops_of(vid, t0_wall)
                         if drops:  # a closed link (its or this launcher's) loses messages
@@ -879,8 +879,9 @@ def run_processes(
         # has none (docs/performance.md)
         t_end = time.monotonic()
         for v in ids:
-            if v not in dead and team.drops_of(v, t0_wall, t_end):
-                relinked[str(v)] = len(team.drops_of(v, t0_wall, t_end))
+            drops = [] if v in dead else team.drops_of(v, t0_wall, t_end)
+            if drops:
+                relinked[str(v)] = len(drops)
         stats["zenoh_links_closed"] = sorted(int(v) for v in relinked)
         clock_stats.update(stats)
         # ---------------------------------------------------------------- summaries

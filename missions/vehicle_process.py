@@ -285,13 +285,17 @@ def _run_vehicle(args) -> int:
     # this vehicle is still starting ends it at once; there is nothing to hand over yet.
     signal.signal(signal.SIGINT, on_signal)
     # the launcher sends SIGUSR1 before it kills a vehicle that stopped answering: every
-    # thread's stack goes to this vehicle's log (where it was stuck)
     # thread's stack goes to this vehicle's log (where it was stuck), then the clock loop's
-    # state (``where``: the tick, the last batch accepted, the control counters)
+    # state (``where``: the tick, the last batch accepted and answered, the control counters)
     where: dict = {}
 
     def on_usr1(signum, frame):
-        print(f"refswarm vehicle: clock state {where}", file=sys.stderr, flush=True)
+        state = {x: v for x, v in where.items() if x not in ("heard", "recv")}
+        if where.get("heard") is not None:
+            state["heard_ago"] = time.monotonic() - where["heard"]
+        if "recv" in where:
+            state["control"] = where["recv"].report()
+        print(f"refswarm vehicle: clock state {state}", file=sys.stderr, flush=True)
 
     signal.signal(signal.SIGUSR1, on_usr1)
     faulthandler.register(signal.SIGUSR1, file=sys.stderr, all_threads=True, chain=True)
@@ -388,8 +392,7 @@ def _run_vehicle(args) -> int:
             truth_tx.send(h, arrays)
 
         while not stop.is_set():
-            where.update(k=k, heard_ago=None if heard is None else time.monotonic() - heard)
-            where["control"] = recv.report()
+            where.update(k=k, heard=heard, recv=recv)
             got = clock.wait(0.2)
             accepted = []
             for item in clock.drain() if got else ():
@@ -438,15 +441,11 @@ def _run_vehicle(args) -> int:
                 again = head.get("again")  # the launcher asks again: an answer went missing
                 if again is not None and answered is not None:
                     try:
-                        old = int(head["batch"]) <= answered[0]
+                        asked = int(head["batch"])
                     except (KeyError, TypeError, ValueError):
-                        old = False
-                    if old:
-                        if (
-                            isinstance(again, list)
-                            and args.id in again
-                            and (head["batch"] == answered[0])
-                        ):
+                        asked = None
+                    if asked is not None and asked <= answered[0]:
+                        if asked == answered[0] and isinstance(again, list) and args.id in again:
                             truth_tx.send(answered[1], answered[2])
                             ack_tx.send(answered[3])
                             where["answers_resent"] = where.get("answers_resent", 0) + 1
