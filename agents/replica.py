@@ -64,25 +64,57 @@ class Replica:
         self._pairs = pair_list(plan.n, d)  # a cache of the kernel (changes no result)
         self._prog_M: MissionState | None = None
         self._prog = None
+        self._journal: _Journal | None = None
 
     def __deepcopy__(self, memo) -> Replica:
         """An exact copy (a speculative batch's checkpoint copies the whole vehicle every
-        batch): the history ring's slots not yet written (ticks beyond ``k`` before the ring
-        has wrapped: never read) are left unfilled, so a copy early in a run costs the ticks
-        it holds, not the whole horizon (64 teammates, 30 s horizon: 6 MB)."""
+        batch).  The mission states, their compiled programs and the plan's arrays are values
+        (never modified in place: :func:`refswarm.agents.plan.apply_decision` makes a new
+        state) and are shared.  The history ring is shared too when ``memo`` already maps it
+        (:meth:`journal` keeps what the original then overwrites); otherwise the copy has its
+        own ring, with the slots not yet written (ticks beyond ``k`` before the ring has
+        wrapped: never read) left unfilled."""
         import copy
 
         new = Replica.__new__(Replica)
         memo[id(self)] = new
+        for value in (self.state, self._prog_M, self._prog, self._gains, self._fpar, self._obst):
+            if value is not None:
+                memo.setdefault(id(value), value)
         d = dict(self.__dict__)
         hist = d.pop("_hist")
         d.pop("X")
+        d["_journal"] = None
         new.__dict__.update(copy.deepcopy(d, memo))
-        written = min(self._written, hist.shape[0])
-        new._hist = np.empty_like(hist)
-        new._hist[:written] = hist[:written]
+        if id(hist) in memo:
+            new._hist = memo[id(hist)]
+        else:
+            written = min(self._written, hist.shape[0])
+            new._hist = np.empty_like(hist)
+            new._hist[:written] = hist[:written]
         new.X = new._hist[self.k % (self.H + 1)]
         return new
+
+    # ----------------------------------------------------------------- journal
+    def journal(self) -> None:
+        """Start keeping the history slots this replica overwrites from now on, so that
+        :meth:`undo_journal` can put the ring back as it is now (a checkpoint that shares
+        the ring costs the slots a batch writes, not the whole history)."""
+        self._journal = _Journal(self.H + 1)
+
+    def end_journal(self) -> None:
+        self._journal = None
+
+    def undo_journal(self) -> None:
+        """Write back every slot overwritten since :meth:`journal` (and stop keeping them)."""
+        j, self._journal = self._journal, None
+        if j is not None:
+            j.undo(self._hist)
+
+    def _writing(self, first: int, last: int) -> None:
+        """Ticks ``first .. last`` of the ring are about to be written."""
+        if self._journal is not None:
+            self._journal.keep(self._hist, first, last)
 
     # ----------------------------------------------------------------- integration
     def _load(self, M: MissionState) -> None:
@@ -114,6 +146,7 @@ class Replica:
             before = self.state
             self.state = apply_decision(before, self.log[i], self.plan)
             for row, x in rejoined(before, self.state, self.log[i], self.plan, self.X):
+                self._writing(self.k, self.k)
                 # a vehicle back in the team: its reference restarts from the state the
                 # decision carries (docs/ch10-cooperative.md §1.8), X[k] is overwritten
                 self.jumps[row] = self.jumps.get(row, 0.0) + (x - self.X[row])
@@ -133,6 +166,7 @@ class Replica:
             for e, t in enumerate((k * h, k * h + 0.5 * h, (k + 1) * h)):
                 self._prog.fill_external(t, self._ext[e])
         prog = self._prog
+        self._writing(k + 1, k + nsteps)
         team_steps(
             self._hist,
             k,
@@ -209,6 +243,7 @@ class Replica:
             added += 1
         k_now = self.k
         self.k = 0
+        self._writing(0, 0)
         self._hist[0] = self.plan.X0
         self.X = self._hist[0]
         self.state = self.plan.initial_state()
@@ -231,6 +266,7 @@ class Replica:
         ahead.acc = self.acc.copy()
         ahead.jumps = {}
         ahead.rejoins = set()
+        ahead._journal = None
         ahead._pairs = pair_list(self.plan.n, self.plan.dim)
         ahead._prog_M = None
         ahead.advance_to(k)
@@ -278,3 +314,31 @@ class Replica:
 
 
 __all__ = ["DUPLICATE", "NEW", "PENDING", "REPLAYED", "Replica", "STALE"]
+
+
+class _Journal:
+    """The contents the history slots had at :meth:`Replica.journal`, each slot kept once,
+    just before its first overwrite (every write of the ring announces its ticks first)."""
+
+    def __init__(self, slots: int) -> None:
+        self.slots = slots
+        self.have = np.zeros(slots, dtype=bool)
+        self.kept: list[tuple[np.ndarray, np.ndarray]] = []  # (slot indices, their contents)
+
+    def keep(self, hist: np.ndarray, first: int, last: int) -> None:
+        if first == last:  # one step (a vehicle's tick)
+            s = first % self.slots
+            if not self.have[s]:
+                self.have[s] = True
+                self.kept.append((s, hist[s].copy()))
+            return
+        # ticks written in this order: a slot's first overwrite is its lowest tick here
+        idx = np.arange(first, min(last, first + self.slots - 1) + 1) % self.slots
+        idx = idx[~self.have[idx]]
+        if idx.size:
+            self.have[idx] = True
+            self.kept.append((idx, hist[idx]))  # fancy indexing: a copy
+
+    def undo(self, hist: np.ndarray) -> None:
+        for idx, rows in self.kept:
+            hist[idx] = rows

@@ -132,48 +132,63 @@ def replica_rows(sizes, rev: str | None = None) -> None:
 
 
 def checkpoint_rows() -> None:
-    """The speculative batch's checkpoint (a deep copy of one vehicle, its endpoint, plan and
-    targets shared, as ``missions/vehicle_process.py`` makes it) of a 64-vehicle ``ideal``
-    team in-process, at several ticks: the replica's own copy (unwritten history slots left
-    out) beside the plain deep copy it replaced, same run."""
+    """The speculative batch's checkpoint of one vehicle of a 64-vehicle ``ideal`` team
+    in-process, at several ticks, and the journal a 50-tick batch then keeps: now
+    (``missions/vehicle_process.py::_checkpoint``: the history ring shared and journalled,
+    the mission states shared, the channel's own copy) beside the deep copy it replaced (its
+    own ring, unwritten slots left out), same run."""
     import copy
 
+    from refswarm.comms.reliable import ReliableChannel
     from refswarm.missions.build import build
     from refswarm.missions.loader import load
+    from refswarm.missions.vehicle_process import _vehicle_copy
 
     print(
         "\n== 1b. speculative-batch checkpoint, one vehicle of 64 `ideal` (30 s history):"
-        " plain deep copy (before) vs the replica's copy (now), CPU per checkpoint"
+        " the previous deep copy (before) vs the shared, journalled ring (now), CPU per"
+        " checkpoint + its 50-tick batch's journal"
     )
     p = Path(tempfile.mkdtemp(prefix="refswarm-scale-")) / "ideal-64.yaml"
     p.write_text(yaml.safe_dump(ideal_team(64, 40.0)))
     m, lines, _ = load(p)
     scn = build(m, lines, str(p))
     v = scn.vehicles[0]
+    ep = v.channel.ep
+    rep = v.replica
 
-    def checkpoint() -> None:
-        ep = v.channel.ep
-        memo = {id(ep): ep, id(v.replica.plan): v.replica.plan, id(v.targets): v.targets}
+    def before() -> None:
+        memo = {id(ep): ep, id(rep.plan): rep.plan, id(v.targets): v.targets}
+        # the previous copy: every mission state and the channel's acks deep-copied too
+        for value in (rep.state, rep._prog_M, rep._prog):
+            memo[id(value)] = copy.deepcopy(value)
         copy.deepcopy(v, memo)
 
-    own = Replica.__deepcopy__
+    def now() -> None:
+        # the batch's journal: the slots 50 steps write, kept one by one as the ticks do
+        _vehicle_copy(v, ep)
+        for t in range(rep.k + 1, rep.k + 51):
+            rep._writing(t, t)
+        rep.end_journal()
+
+    own = ReliableChannel.__deepcopy__
     k = 0
     for stop in (100, 1000, 3500):
         while k < stop:
             for w in scn.vehicles:
                 w.tick(k)
             k += 1
-        now, before = [], []
+        b_, c_ = [], []
         for _ in range(3):
-            now.append(cpu_per_call(checkpoint, 0.3))
-            del Replica.__deepcopy__
+            c_.append(cpu_per_call(now, 0.3))
+            del ReliableChannel.__deepcopy__
             try:
-                before.append(cpu_per_call(checkpoint, 0.3))
+                b_.append(cpu_per_call(before, 0.3))
             finally:
-                Replica.__deepcopy__ = own
-        b, c = min(before), min(now)
+                ReliableChannel.__deepcopy__ = own
+        b, c = min(b_), min(c_)
         print(
-            f"  tick {k:5d}: before {b * 1e3:6.2f} ms, now {c * 1e3:6.2f} ms ({b / c:4.1f}x);"
+            f"  tick {k:5d}: before {b * 1e3:6.3f} ms, now {c * 1e3:6.3f} ms ({b / c:4.1f}x);"
             f" per tick of a 50-tick batch {c / 50 * 1e6:5.1f} us"
         )
 

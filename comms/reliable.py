@@ -236,6 +236,20 @@ class ReliableChannel:
         self.counters = ChannelCounters()
         self.seq = 0
 
+    def __deepcopy__(self, memo) -> ReliableChannel:
+        """An exact copy (a speculative batch's checkpoint): the overheard acks, one small
+        list per (holder, issuer), copied directly (generic deep copy is most of the cost)."""
+        import copy
+
+        new = ReliableChannel.__new__(ReliableChannel)
+        memo[id(self)] = new
+        memo.setdefault(id(self.team), self.team)  # a frozenset of ints: a value
+        d = dict(self.__dict__)
+        heard = d.pop("_heard")
+        new.__dict__.update(copy.deepcopy(d, memo))
+        new._heard = {key: [h[0], set(h[1]), h[2]] for key, h in heard.items()}
+        return new
+
     def rejoin(self, vid: int, tick: int) -> None:
         """``vid`` is heard again (present after an outage): repair goes to it again, first of
         my decisions it missed while it was away (parked), from this tick on."""

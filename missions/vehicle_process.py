@@ -152,16 +152,34 @@ def compute_below_link(step: int = COMPUTE_NICE) -> bool:
 
 
 def _checkpoint(v, ep, k: int) -> tuple:
-    """A copy of the vehicle (not of its link, plan or targets) to roll a speculative batch
-    back to; the copy is exact (same bits), so a re-run is the run that would have been."""
+    """What a speculative batch rolls back to: the vehicle (:func:`_vehicle_copy`), its
+    endpoint's receiving and sending state, the tick, and the live replica (its journal)."""
+    return _vehicle_copy(v, ep), ep.snapshot(), k, v.replica
+
+
+def _vehicle_copy(v, ep):
+    """A copy of the vehicle (not of its link, plan or targets); exact (same bits), so a
+    re-run is the run that would have been.  The replica's history ring is shared with the
+    copy: the live replica journals the slots it overwrites from now on, and a rollback
+    (:func:`_restore`) writes them back."""
     import copy
 
-    memo = {id(ep): ep, id(v.replica.plan): v.replica.plan, id(v.targets): v.targets}
-    return copy.deepcopy(v, memo), ep.snapshot(), k
+    rep = v.replica
+    memo = {id(ep): ep, id(rep.plan): rep.plan, id(v.targets): v.targets, id(rep._hist): rep._hist}
+    saved = copy.deepcopy(v, memo)
+    rep.journal()
+    return saved
+
+
+def _commit(checkpoint: tuple | None) -> None:
+    """The speculative batch stands: stop journalling its replica's overwrites."""
+    if checkpoint is not None:
+        checkpoint[3].end_journal()
 
 
 def _restore(checkpoint: tuple):
-    v, snap, k = checkpoint
+    v, snap, k, live = checkpoint
+    live.undo_journal()  # the ring the copy shares, back as it was at the checkpoint
     return v, snap, k
 
 
@@ -466,6 +484,7 @@ def _run_vehicle(args) -> int:
                         recv.reject("clock", "malformed")
                         continue
                 else:
+                    _commit(checkpoint)
                     ep.flush()
                 ep.speculative = False
                 checkpoint = None

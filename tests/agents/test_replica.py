@@ -99,3 +99,37 @@ def test_a_deep_copy_continues_bit_for_bit_and_replays_from_its_history():
         assert np.array_equal(
             a.history(k_copy - 350, k_copy + 200), b.history(k_copy - 350, k_copy + 200)
         )
+
+
+@pytest.mark.parametrize("k_copy", [400, 2990, 3500])  # before, across and after the wrap
+@pytest.mark.parametrize("late", [300, 3000])  # a replay into the history; one to its oldest tick
+def test_a_checkpoint_sharing_the_ring_is_put_back_by_the_journal(k_copy, late):
+    """The checkpoint of a speculative batch shares the history ring: the live replica
+    journals the slots it overwrites (a batch, a replay deep into the history) and a rollback
+    writes them back, so the checkpoint goes on bit for bit like a replica never touched."""
+    import copy
+
+    plan = _plan()
+    live, twin = Replica(plan, 3000), Replica(plan, 3000)
+    live.advance_to(k_copy)
+    twin.advance_to(k_copy)
+    saved = copy.deepcopy(live, {id(live._hist): live._hist})
+    assert saved._hist is live._hist
+    live.journal()
+    for _ in range(20):  # a speculative batch, tick by tick, then a late decision
+        live.step()
+    stamp = max(0, live.k - late)
+    assert live.insert(Decision(1, 1, 2, stamp)) == REPLAYED
+    live.advance_to(live.k + 30)
+    assert not np.array_equal(
+        live.history(k_copy - 100, k_copy), twin.history(k_copy - 100, k_copy)
+    )
+    live.undo_journal()  # the rollback
+    lo = max(0, k_copy - 3000)
+    assert np.array_equal(saved.history(lo, k_copy), twin.history(lo, k_copy))
+    for rep in (saved, twin):  # the re-run, with the decision now on time for both
+        rep.insert(Decision(1, 1, 2, k_copy + 10))
+        rep.advance_to(k_copy + 200)
+    assert np.array_equal(saved.X, twin.X)
+    lo = max(0, k_copy + 200 - 3000)
+    assert np.array_equal(saved.history(lo, k_copy + 200), twin.history(lo, k_copy + 200))

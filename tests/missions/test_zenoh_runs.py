@@ -95,6 +95,39 @@ def test_every_bundled_mission_over_zenoh_scores_as_in_process(path, tmp_path):
     assert strip(sc) == strip(ref)
 
 
+def test_a_speculative_batch_rolled_back_reruns_to_the_in_process_bits(tmp_path):
+    """With a 0.1 s link the launcher runs 50-tick batches speculatively; the Master's order
+    at 2 s is sent inside one and due inside it, so every vehicle rolls back to its
+    checkpoint (which shares the replica's history ring, wrapped by then: 1.5 s) and runs
+    again.  The run scores as in-process, and every replica's history is the in-process one,
+    bit for bit.  (The re-run overwrites the slots the journal puts back before anything
+    reads them; the write-back itself: tests/agents/test_replica.py.)"""
+    import yaml
+
+    from refswarm.missions.build import build
+    from refswarm.missions.launcher import LaunchOptions, run_processes
+    from refswarm.missions.loader import load
+    from refswarm.missions.runner import run
+    from tests.missions.test_scale import ideal_team
+
+    path = tmp_path / "four.yaml"
+    mission = ideal_team(4, 3.5)
+    mission["history_s"] = 1.5
+    mission["rules"][0]["at_s"] = 2.0
+    path.write_text(yaml.safe_dump(mission))
+    res, fig = run_processes(path, None, LaunchOptions(log_dir=tmp_path / "logs"))
+    assert vehicle_processes(fig["run_id"]) == []
+    assert fig["vehicles_crashed"] == []
+    assert fig["clock"]["speculative"] >= 2 and fig["clock"]["rolled_back"] >= 1
+    mission, lines, _ = load(path)
+    ref = run(build(mission, lines, str(path), Overrides()))
+    assert strip(score(res)[0]) == strip(score(ref)[0])
+    for v, w in zip(res.scenario.vehicles, ref.scenario.vehicles, strict=True):
+        k0, k1 = v.replica.k0, v.replica.k
+        assert k1 == w.replica.k and k1 - k0 == 150
+        assert np.array_equal(v.replica.history(k0, k1), w.replica.history(k0, k1))
+
+
 def _fault(victim: int, at_tick: int, sig: int):
     state = {}
 
