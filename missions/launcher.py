@@ -80,7 +80,7 @@ from refswarm.missions.lifetime import BEAT_S, PARENT_ENV, death_signal_preexec,
 from refswarm.missions.loader import load
 from refswarm.missions.records import VehicleRecord
 from refswarm.missions.runner import Monitor, Recorder, RunResult, observe, record, tail_start
-from refswarm.missions.scoring import SUMMARY_METRICS, TRAFFIC_METRICS
+from refswarm.missions.scoring import SUMMARY_METRICS, TRAFFIC_METRICS, canonical_replica
 from refswarm.missions.vehicle_process import KEY_ENV, team_key
 from refswarm.missions.vehicle_server import ForkedVehicle, VehicleServer, spawn_mode
 from refswarm.missions.wire import ControlReceiver, ControlSender, Rejections, wire_key
@@ -886,7 +886,16 @@ def run_processes(
         clock_stats.update(stats)
         # ---------------------------------------------------------------- summaries
         sizes: list[int] = []
-        missing = _collect(clock_tx, truths, take, records, dead, SUMMARY_TIMEOUT_S, signals, sizes)
+
+        def canon():
+            have = [r for r in records.values() if r.have_summary]
+            return canonical_replica(scn.plan, scn.n_ticks, have)[0]
+
+        asked: list[int] = []  # vehicles whose replica history was not the canonical one
+        missing = _collect(
+            clock_tx, truths, take, records, dead, SUMMARY_TIMEOUT_S, signals, sizes, canon, asked
+        )
+        clock_stats["histories_asked"] = asked
         if sizes:  # bytes of one summary, smallest and largest (docs/performance.md)
             clock_stats["summary_bytes"] = [min(sizes), max(sizes)]
         if missing:
@@ -992,10 +1001,18 @@ def _load_summary(record: VehicleRecord, head: dict, arrays: dict) -> bool:
     return True
 
 
-def _collect(clock_tx, inbox, take, records, dead, timeout_s, signals, sizes=None) -> bool:
+def _collect(
+    clock_tx, inbox, take, records, dead, timeout_s, signals, sizes=None, canonical=None, asked=None
+) -> bool:
     """Ask for the summaries (``stop``) and take them for ``timeout_s`` at most; then ``bye``.
-    True if a live vehicle's summary is still missing."""
-    clock_tx.send({"type": "stop"})
+    True if a live vehicle's summary is still missing.
+
+    With ``canonical`` (a callable giving the run's canonical replica) the vehicles send their
+    summaries without the replica history, and :func:`_fill_histories` takes it from the
+    canonical replica or asks the vehicle for it; without it (an interrupted run, cut back
+    to a tick afterwards) every summary carries its history."""
+    stop = {"type": "stop", "history": canonical is None}
+    clock_tx.send(stop)
     expect = {v for v in records if v not in dead and not records[v].have_summary}
     end = time.monotonic() + timeout_s
     again = time.monotonic() + STOP_AGAIN_S
@@ -1003,7 +1020,7 @@ def _collect(clock_tx, inbox, take, records, dead, timeout_s, signals, sizes=Non
         if signals is not None:
             signals.check()
         if time.monotonic() > again:  # a stop lost in transit (a vehicle resends its summary)
-            clock_tx.send({"type": "stop"})
+            clock_tx.send(stop)
             again = time.monotonic() + STOP_AGAIN_S
         inbox.wait(0.05)
         for item in inbox.drain():
@@ -1016,8 +1033,54 @@ def _collect(clock_tx, inbox, take, records, dead, timeout_s, signals, sizes=Non
                     expect.discard(vid)
                     if sizes is not None:
                         sizes.append(len(item.payload))
+    if canonical is not None:
+        until = max(end, time.monotonic() + 2 * STOP_AGAIN_S)
+        got = _fill_histories(clock_tx, inbox, take, records, canonical, until, signals)
+        if asked is not None:
+            asked.extend(got)
     clock_tx.send({"type": "bye"})
-    return bool(expect)
+    return any(v not in dead and not r.have_summary for v, r in records.items())
+
+
+def _fill_histories(clock_tx, inbox, take, records, canonical, end: float, signals) -> list[int]:
+    """Give every summary sent without its replica history that history: the canonical
+    replica's where the digests agree (the same bytes), the vehicle's own, asked for with
+    ``history``, where they do not.  A vehicle whose history does not come by ``end`` counts
+    as not collected.  Returns the vehicles asked."""
+    need = [v for v, r in records.items() if r.have_summary and not r.replica.has_history]
+    if not need:
+        return []
+    canon = canonical()
+    views: dict[tuple[int, int], np.ndarray] = {}
+    want = set()
+    for vid in need:
+        rep = records[vid].replica
+        span = (rep.k0, rep.k)
+        if span not in views and 0 <= rep.k0 <= rep.k <= canon.k:
+            views[span] = canon.history(*span)  # one array for every vehicle of that span
+        if span not in views or not records[vid].take_history(views[span]):
+            want.add(vid)
+    asked = sorted(want)
+    again = 0.0
+    while want and time.monotonic() < end:
+        if signals is not None:
+            signals.check()
+        if time.monotonic() > again:
+            clock_tx.send({"type": "history", "ids": sorted(want)})
+            again = time.monotonic() + STOP_AGAIN_S
+        inbox.wait(0.05)
+        for item in inbox.drain():
+            got = take(item)
+            if got is None:
+                continue
+            channel, vid, head, arr = got
+            if channel == "truth" and head["type"] == "history" and vid in want:
+                hist = arr.get("history")
+                if isinstance(hist, np.ndarray) and records[vid].take_history(np.array(hist)):
+                    want.discard(vid)
+    for vid in want:
+        records[vid].have_summary = False  # its history never came: not collected
+    return asked
 
 
 __all__ = [

@@ -3,13 +3,20 @@
 The scoring code (:mod:`refswarm.missions.scoring`) reads vehicles through a handful of attributes
 (``id``, ``lost``, ``applied``, ``issued``, ``replica.log/k/H/history``, ``channel.counters``,
 ``mover.saturation_violations``, ``reports_sent``, ``checksum_mismatches``).
-:func:`summary` turns a live :class:`refswarm.agents.vehicle.Vehicle` into a JSON header plus its
-replica history; :class:`VehicleRecord` rebuilds those attributes in the launcher, so the
-in-process and the multi-process runs are scored by the same code.
+:func:`summary` turns a live :class:`refswarm.agents.vehicle.Vehicle` into a JSON header plus,
+when asked, its replica history; :class:`VehicleRecord` rebuilds those attributes in the
+launcher, so the in-process and the multi-process runs are scored by the same code.
+
+The header always carries the SHA-256 of the history (:func:`history_digest`).  At the end of
+a run a vehicle sends the header only, and the launcher takes the history from the canonical
+replica where the digests agree (the same bytes), and asks for it where they do not: a
+replica history is ``n x 2 dim`` floats per tick of the horizon, 2 MB per vehicle for 64
+teammates and 10 s, and a team sending all of them at once jammed the launcher's link.
 """
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import asdict
 from types import SimpleNamespace
 
@@ -38,10 +45,24 @@ def decision_from_list(x: list) -> Decision:
     return Decision(issuer, seq, task, tick, ref, point, vehicles, route)
 
 
-def summary(v, endpoint=None) -> tuple[dict, dict[str, np.ndarray]]:
-    """JSON-able header and arrays describing vehicle ``v`` at the end of a run."""
+def history_digest(hist: np.ndarray) -> str:
+    """SHA-256 (hex) of a replica history: its shape and its float64 bytes."""
+    h = np.ascontiguousarray(hist, dtype=np.float64)
+    return hashlib.sha256(repr(h.shape).encode() + h.tobytes()).hexdigest()
+
+
+def replica_history(v) -> np.ndarray:
+    """Vehicle ``v``'s stored replica history, ticks ``max(0, k - H) .. k``."""
+    rep = v.replica
+    return rep.history(max(0, rep.k - rep.H), rep.k)
+
+
+def summary(v, endpoint=None, history: bool = True) -> tuple[dict, dict[str, np.ndarray]]:
+    """JSON-able header and arrays describing vehicle ``v`` at the end of a run; the replica
+    history among the arrays only if ``history`` (its digest in the header always)."""
     rep = v.replica
     k0 = max(0, rep.k - rep.H)
+    hist = replica_history(v)
     counters = asdict(v.channel.counters)
     head = {
         "type": "summary",
@@ -54,6 +75,7 @@ def summary(v, endpoint=None) -> tuple[dict, dict[str, np.ndarray]]:
         "H": rep.H,
         "k0": k0,
         "stale": rep.stale,
+        "history_digest": history_digest(hist),
         "counters": counters,
         "saturation_violations": int(v.mover.saturation_violations),
         "ideal": type(v.mover).__name__ == "IdealMover",
@@ -70,15 +92,22 @@ def summary(v, endpoint=None) -> tuple[dict, dict[str, np.ndarray]]:
             "messages": endpoint.stats.messages,
             "by_kind": endpoint.stats.by_kind,
         }
-    return head, {"history": rep.history(k0, rep.k)}
+    return head, ({"history": hist} if history else {})
 
 
 class _ReplicaRecord:
-    def __init__(self, log, k: int, H: int, k0: int, hist: np.ndarray, stale: int) -> None:
+    def __init__(
+        self, log, k: int, H: int, k0: int, hist: np.ndarray | None, stale: int, digest=None
+    ) -> None:
         self.log = log
         self.k, self.H, self.k0 = k, H, k0
-        self._h = hist
+        self._h = hist  # None until the launcher fills it (VehicleRecord.take_history)
         self.stale = stale
+        self.digest = digest
+
+    @property
+    def has_history(self) -> bool:
+        return self._h is not None
 
     def state_at(self, k: int) -> np.ndarray:
         if not (self.k0 <= k <= self.k):
@@ -114,8 +143,16 @@ class VehicleRecord:
         self.have_summary = True
         self.lost = bool(head["lost"])
         log = [decision_from_list(x) for x in head["log"]]
+        digest = head.get("history_digest")
+        hist = arrays.get("history")
+        if hist is not None:
+            hist = np.array(hist)
+            if digest is not None and history_digest(hist) != digest:
+                raise ValueError("the replica history does not match its digest")
+        elif not isinstance(digest, str):
+            raise ValueError("a summary without its history carries the history's digest")
         self.replica = _ReplicaRecord(
-            log, head["k"], head["H"], head["k0"], np.array(arrays["history"]), head["stale"]
+            log, head["k"], head["H"], head["k0"], hist, head["stale"], digest
         )
         self.issued = [decision_from_list(x) for x in head["issued"]]
         self.applied = [ApplyRecord(**a) for a in head["applied"]]
@@ -135,5 +172,22 @@ class VehicleRecord:
         self.endpoint = ep
         self.stats = head.get("stats", self.stats)
 
+    def take_history(self, hist: np.ndarray) -> bool:
+        """Fill the replica history of a summary sent without it: ``hist`` (the vehicle's own,
+        asked for, or the canonical one) is taken only if its digest is the summary's."""
+        rep = self.replica
+        shape = (rep.k - rep.k0 + 1,)
+        if hist.shape[:1] != shape or history_digest(hist) != rep.digest:
+            return False
+        rep._h = hist
+        return True
 
-__all__ = ["VehicleRecord", "decision_from_list", "decision_to_list", "summary"]
+
+__all__ = [
+    "VehicleRecord",
+    "decision_from_list",
+    "decision_to_list",
+    "history_digest",
+    "replica_history",
+    "summary",
+]

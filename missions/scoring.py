@@ -205,16 +205,23 @@ def check_criterion(name: str, text: str) -> str | None:
 def canonical(result: RunResult) -> tuple[Replica, list]:
     """Replay the complete decision log from tick 0 with unbounded history."""
     scn = result.scenario
+    return canonical_replica(scn.plan, scn.n_ticks, scn.vehicles)
+
+
+def canonical_replica(plan, n_ticks: int, vehicles) -> tuple[Replica, list]:
+    """The canonical replica ``X*`` of a run of ``n_ticks``: every decision the ``vehicles``
+    hold or issued, replayed from tick 0 with unbounded history; and those decisions, in
+    their total order."""
     decisions = {}
-    for v in scn.vehicles:
+    for v in vehicles:
         for d in v.replica.log:
             decisions[d.key] = d
         for d in v.issued:
             decisions[d.key] = d
-    rep = Replica(scn.plan, horizon_ticks=scn.n_ticks + 1)
+    rep = Replica(plan, horizon_ticks=n_ticks + 1)
     for d in sorted(decisions.values(), key=lambda d: d.order):
         rep.insert(d)
-    rep.advance_to(scn.n_ticks)
+    rep.advance_to(n_ticks)
     return rep, sorted(decisions.values(), key=lambda d: d.order)
 
 
@@ -422,6 +429,7 @@ __all__ = [
     "TRAFFIC_METRICS",
     "WALL_CLOCK_KEYS",
     "canonical",
+    "canonical_replica",
     "check_criterion",
     "compute_metrics",
     "metric_docs",

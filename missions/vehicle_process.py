@@ -39,6 +39,7 @@ because it builds the vehicle from a mission file, and ``agents`` may not import
 from __future__ import annotations
 
 import faulthandler
+import functools
 import os
 import signal
 import sys
@@ -183,10 +184,14 @@ def _restore(checkpoint: tuple):
     return v, snap, k
 
 
-def _await_bye(clock, recv, resend, timeout_s: float = 20.0, stop=None) -> None:
+def _await_bye(
+    clock, recv, resend, timeout_s: float = 20.0, stop=None, on_history=None, me=None
+) -> None:
     """Keep the session open until the launcher confirms the summary (closing a session
-    at once can drop a large message still in flight); re-send it every 2 s.  Returns early
-    when ``stop`` is set or the launcher died."""
+    at once can drop a large message still in flight); re-send it every 2 s; send the
+    replica history (``on_history``) when a ``history`` request names ``me``.  Each
+    authentic launcher message gives ``timeout_s`` again.  Returns early when ``stop`` is
+    set or the launcher died."""
     end = time.monotonic() + timeout_s
     next_resend = time.monotonic() + 2.0
     while time.monotonic() < end and not (stop is not None and stop.is_set()):
@@ -198,8 +203,15 @@ def _await_bye(clock, recv, resend, timeout_s: float = 20.0, stop=None) -> None:
                 recv.accept("beat", item.key, item.payload)
                 continue
             msg = recv.accept("clock", item.key, item.payload)
-            if msg is not None and msg[0]["type"] == "bye":
+            if msg is None:
+                continue
+            end = time.monotonic() + timeout_s
+            kind = msg[0].get("type")
+            if kind == "bye":
                 return
+            ids = msg[0].get("ids")
+            if kind == "history" and on_history is not None and isinstance(ids, list) and me in ids:
+                on_history()
         if time.monotonic() > next_resend:
             resend()
             next_resend += 2.0
@@ -289,7 +301,7 @@ def _run_vehicle(args) -> int:
     from refswarm.missions.build import Overrides, build
     from refswarm.missions.loader import MissionError, load
     from refswarm.missions.mavlink_run import attach as attach_mavlink
-    from refswarm.missions.records import summary
+    from refswarm.missions.records import replica_history, summary
     from refswarm.missions.runner import sample_truth, tick_truth
     from refswarm.missions.wire import ControlReceiver, ControlSender, wire_key
 
@@ -402,12 +414,16 @@ def _run_vehicle(args) -> int:
         if parent_gone():  # it died while this vehicle was starting
             stop.set()
 
-        def send_summary(interrupted: bool = False) -> None:
+        def send_summary(interrupted: bool = False, history: bool = True) -> None:
             _close_bridge(bridge, args.id)  # before the launcher may end us
-            h, arrays = summary(v, ep)
+            h, arrays = summary(v, ep, history=history)
             h["control"] = recv.report()
             h["interrupted"] = interrupted
             truth_tx.send(h, arrays)
+
+        def send_history() -> None:  # asked for: not the canonical one (records.py)
+            head = {"type": "history", "id": args.id, "k": v.replica.k}
+            truth_tx.send(head, {"history": replica_history(v)})
 
         while not stop.is_set():
             where.update(k=k, heard=heard, recv=recv)
@@ -451,8 +467,16 @@ def _run_vehicle(args) -> int:
                         flush=True,
                     )
                     ep.flush()
-                    send_summary()
-                    _await_bye(clock, recv, send_summary, stop=stop)
+                    full = head.get("history", True) is not False  # False: its digest only
+                    send_summary(history=full)
+                    _await_bye(
+                        clock,
+                        recv,
+                        functools.partial(send_summary, history=full),
+                        stop=stop,
+                        on_history=send_history,
+                        me=args.id,
+                    )
                     return 0
                 if kind != "tick":
                     continue

@@ -13,7 +13,8 @@ import yaml
 import zenoh  # noqa: E402,F401  (a hard dependency: a broken install fails, never skips)
 
 from refswarm.missions.launcher import LaunchOptions, run_processes, start_timeout  # noqa: E402
-from refswarm.missions.scoring import score  # noqa: E402
+from refswarm.missions.records import history_digest  # noqa: E402
+from refswarm.missions.scoring import canonical, score  # noqa: E402
 from tests.missions.test_zenoh_runs import vehicle_processes  # noqa: E402
 
 N = 64
@@ -72,13 +73,17 @@ def test_64_ideal_vehicles_over_zenoh_none_lost_and_replicas_identical(tmp_path)
     # the decision of 1.0 s (lead 0.5 s) applied by every vehicle, at one tick
     ticks = {tuple(sorted({a.stamp for a in v.applied})) for v in scn.vehicles}
     assert len(ticks) == 1 and len(next(iter(ticks))) == 1
-    # every replica holds the same bits (the compiled kernel is one code in every process)
+    # every replica holds the same bits (the compiled kernel is one code in every process):
+    # each summary carries the SHA-256 of its replica history, equal to the canonical one's,
+    # so no vehicle was asked for its history (616 kB each) and the summaries stay small
     spans = {(v.replica.k0, v.replica.k) for v in scn.vehicles}
     assert len(spans) == 1
     k0, k1 = spans.pop()
     assert k1 - k0 >= 100  # at least the last second of the run
-    hist = [np.stack([v.replica.state_at(k) for k in range(k0, k1 + 1)]) for v in scn.vehicles]
-    assert all(np.array_equal(h, hist[0]) for h in hist[1:])
+    canon = canonical(res)[0]
+    assert {v.replica.digest for v in scn.vehicles} == {history_digest(canon.history(k0, k1))}
+    assert fig["clock"]["histories_asked"] == []
+    assert max(fig["clock"]["summary_bytes"]) < 16_000
     sc, _ = score(res)
     assert sc["metrics"]["vehicles_lost"] == 0
     assert sc["metrics"]["stale_decisions"] == 0

@@ -29,7 +29,7 @@ from refswarm.comms.zenoh_transport import make_frame
 from refswarm.missions.build import Overrides
 from refswarm.missions.launcher import LaunchError
 from refswarm.missions.rundir import LIBRARY, bundled
-from refswarm.missions.scoring import score
+from refswarm.missions.scoring import canonical, score
 from tests.missions.conftest import run_bundled
 from tests.missions.zenoh_helpers import (
     ROOT,
@@ -126,6 +126,46 @@ def test_a_speculative_batch_rolled_back_reruns_to_the_in_process_bits(tmp_path)
         k0, k1 = v.replica.k0, v.replica.k
         assert k1 == w.replica.k and k1 - k0 == 150
         assert np.array_equal(v.replica.history(k0, k1), w.replica.history(k0, k1))
+
+
+def test_a_replica_that_is_not_the_canonical_one_is_asked_for_its_history(tmp_path):
+    """At the end of a run the vehicles send their summaries with the digest of their replica
+    history, not the history (64 teammates over 10 s: 2 MB each).  The launcher takes the
+    canonical history where the digests agree; here the receivers apply the Master's
+    late order at receipt (the stamp-free ablation), so replicas are not the canonical one,
+    and the launcher asks exactly those vehicles for their histories (the ones that differ
+    in the in-process run): the score, the divergence included, is the in-process one."""
+    import yaml
+
+    from refswarm.missions.build import build
+    from refswarm.missions.launcher import LaunchOptions, run_processes
+    from refswarm.missions.loader import load
+    from refswarm.missions.runner import run
+    from tests.missions.test_scale import ideal_team
+
+    mission = ideal_team(4, 3.0)
+    mission["ablation_ignore_stamps"] = True
+    mission["rules"][0]["lead_s"] = 0.02  # stamped 2 ticks ahead, it arrives 10 ticks after
+    path = tmp_path / "four.yaml"
+    path.write_text(yaml.safe_dump(mission))
+    res, fig = run_processes(path, None, LaunchOptions(log_dir=tmp_path / "logs"))
+    assert vehicle_processes(fig["run_id"]) == []
+    assert fig["vehicles_crashed"] == [] and fig["uncollected"] == []
+    assert max(fig["clock"]["summary_bytes"]) < 8_000  # the history (38 kB) came apart
+    m, lines, _ = load(path)
+    inproc_res = run(build(m, lines, str(path), Overrides()))
+    canon = canonical(inproc_res)[0]
+    differ = [
+        v.id
+        for v in inproc_res.scenario.vehicles
+        if not np.array_equal(v.replica.history(0, 300), canon.history(0, 300))
+    ]
+    assert differ and fig["clock"]["histories_asked"] == differ
+    ref = score(inproc_res)[0]
+    sc = score(res)[0]
+    assert sc["metrics"]["replicas_bit_identical"] is False
+    assert sc["metrics"]["replica_divergence_max_m"] > 1e-4
+    assert strip(sc) == strip(ref)
 
 
 def _fault(victim: int, at_tick: int, sig: int):
