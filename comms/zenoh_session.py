@@ -50,10 +50,10 @@ DEFAULT_LEASE_MS = 10_000
 #: it within about 0.1-0.2 s, and the message is then dropped silently (no error, no counter:
 #: zenoh issue 2628).  With the default, 6 of 51 64-vehicle runs beside a CPU hog lost a
 #: vehicle's ground truth of a batch that way (a few kB; its small acknowledgement arrived):
-#: the false losses of docs/performance.md.  A batch's truth stays below 64 kB; the final
-#: summaries (replica histories, 0.1-10 MB, re-sent every 2 s until the launcher confirms
-#: them) keep shared memory: over TCP, 64 of them at once through the router did not arrive
-#: within 30 s.
+#: the false losses of docs/performance.md.  A batch's truth stays below 64 kB; what is
+#: larger (a replica history the launcher asks for at the end of a run, the summaries of an
+#: interrupted run: 0.1-10 MB) keeps shared memory: when the summaries carried the histories,
+#: 64 of them at once over TCP through the router did not arrive within 30 s.
 SHARED_MEMORY_THRESHOLD = 64 * 1024
 
 #: Set to a Zenoh log filter (for example ``warn`` or ``zenoh_transport=debug``) to have
