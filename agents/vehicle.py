@@ -72,11 +72,30 @@ class ApplyRecord:
     status: str
 
 
+def expm2(A: np.ndarray, t: float) -> np.ndarray:
+    """``exp(A t)`` of a real 2 x 2 matrix in closed form (Cayley-Hamilton): with
+    ``s = tr(A) / 2`` and ``q^2 = s^2 - det(A)``, ``exp(A t) = e^(s t) [f0 I + f1 (A - s I)]``,
+    ``f0 = cosh(q t)``, ``f1 = sinh(q t) / q`` (``cos``, ``sin`` for ``q^2 < 0``; ``1, t`` for a
+    double eigenvalue, the critically damped blend).  SciPy's ``expm`` needs scipy.linalg,
+    about 17 MB and 0.25 s in a vehicle process."""
+    s = 0.5 * (A[0, 0] + A[1, 1])
+    disc = s * s - (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0])
+    if disc > 0.0:
+        q = math.sqrt(disc)
+        f0, f1 = math.cosh(q * t), math.sinh(q * t) / q
+    elif disc < 0.0:
+        q = math.sqrt(-disc)
+        f0, f1 = math.cos(q * t), math.sin(q * t) / q
+    else:
+        f0, f1 = 1.0, t
+    return math.exp(s * t) * (f0 * np.eye(2) + f1 * (A - s * np.eye(2)))
+
+
 @dataclass
 class SetpointBlend:
     """The private correction ``c`` of docs/ch10-cooperative.md §4.3 rule 4: ``c'' + 2 zeta_b w_b c' + w_b^2 c = 0``.
 
-    Integrated exactly per tick (matrix exponential), per axis.
+    Integrated exactly per tick (matrix exponential, :func:`expm2`), per axis.
     """
 
     dim: int
@@ -120,10 +139,7 @@ class SetpointBlend:
             return
         E = self._E
         if E is None:
-            # scipy.linalg (about 30 MB and 0.25 s per process) only in a vehicle that corrects
-            from scipy.linalg import expm
-
-            E = self._E = expm(self._A * self.dt)
+            E = self._E = expm2(self._A, self.dt)
         c, cv = self.c, self.cv
         self.c, self.cv = E[0, 0] * c + E[0, 1] * cv, E[1, 0] * c + E[1, 1] * cv
         if np.max(np.abs(self.c)) < 1e-12 and np.max(np.abs(self.cv)) < 1e-12:

@@ -81,10 +81,12 @@ def team_key(text: str | None) -> bytes:
     return key
 
 
-#: What a vehicle process must not import (plotting, design, scoring, the JIT compiler).
+#: What a vehicle process must not import (plotting, design, scoring, the JIT compiler,
+#: SciPy: 17 MB and 0.25 s for one matrix exponential).
 HEAVY_MODULES = (
     "matplotlib",
     "control",
+    "scipy",
     "numba",
     "llvmlite",
     "refswarm.missions.scoring",

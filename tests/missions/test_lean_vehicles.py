@@ -78,7 +78,7 @@ traj = run({str(path)!r})
 from refswarm.dynamics.compiled import aot_active
 from refswarm.missions.vehicle_process import HEAVY_MODULES
 rss = [ln for ln in open("/proc/self/status") if ln.startswith("VmRSS")][0].split()[1]
-print(json.dumps(dict(aot=aot_active(), heavy=[x for x in HEAVY_MODULES + ("scipy",) if x in sys.modules],
+print(json.dumps(dict(aot=aot_active(), heavy=[x for x in HEAVY_MODULES if x in sys.modules],
                       rss_mb=int(rss) / 1024, traj=traj.tolist())))
 """
     )
@@ -90,10 +90,44 @@ print(json.dumps(dict(aot=aot_active(), heavy=[x for x in HEAVY_MODULES + ("scip
     assert res["aot"] is True
     assert res["heavy"] == [], res["heavy"]  # nor SciPy: the designs come from the launcher
     assert res["rss_mb"] < 60.0
-    assert set(HEAVY_MODULES) >= {"control", "matplotlib", "numba", "llvmlite"}
+    assert set(HEAVY_MODULES) >= {"control", "matplotlib", "numba", "llvmlite", "scipy"}
     # the same mover here (JIT kernels, design solved in this process) gives the same bits
     ns: dict = {}
     exec(STEP, ns)  # noqa: S102 - the same stepping code in this process
     mine = ns["run"](str(path))
     assert np.array_equal(np.array(res["traj"]), mine)
     print(name, f"{res['rss_mb']:.1f} MB")
+
+
+def test_vehicles_that_replay_a_late_order_and_blend_their_setpoint_stay_lean(tmp_path):
+    """The Master's order is stamped 2 ticks ahead and arrives 10 ticks later: every receiver
+    replays it, its own reference jumps and the setpoint blend corrects it (a matrix
+    exponential, agents/vehicle.py::expm2).  No vehicle imports SciPy for that (it did: 17 MB
+    and 0.25 s in each correcting vehicle) or any other heavy module."""
+    import ast
+
+    from refswarm.missions.launcher import LaunchOptions, run_processes
+    from refswarm.missions.scoring import score
+
+    m = ideal_team(4, 3.0)
+    m["rules"][0]["lead_s"] = 0.02
+    path = tmp_path / "late.yaml"
+    path.write_text(yaml.safe_dump(m))
+    logs = tmp_path / "logs"
+    res, fig = run_processes(path, None, LaunchOptions(log_dir=logs))
+    assert fig["vehicles_crashed"] == []
+    _, log = score(res)
+    assert [d["replayed"] for d in log["decisions"]] == [3]  # every receiver replayed it
+    # the same run in this process: each receiver's blend formed its matrix exponential
+    from refswarm.missions.build import Overrides, build
+    from refswarm.missions.runner import run
+
+    mission, lines, _ = load(path)
+    ref = run(build(mission, lines, str(path), Overrides()))
+    assert [v.blend._E is not None for v in ref.scenario.vehicles] == [False, True, True, True]
+    prints = []
+    for f in sorted(logs.glob("vehicle-*.log")):
+        line = next(x for x in f.read_text().splitlines() if ": footprint " in x)
+        prints.append(ast.literal_eval(line.split(": footprint ", 1)[1]))
+    assert len(prints) == 4
+    assert [p["heavy_modules"] for p in prints] == [[]] * 4
