@@ -1011,28 +1011,18 @@ def _collect(
     summaries without the replica history, and :func:`_fill_histories` takes it from the
     canonical replica or asks the vehicle for it; without it (an interrupted run, cut back
     to a tick afterwards) every summary carries its history."""
-    stop = {"type": "stop", "history": canonical is None}
-    clock_tx.send(stop)
     expect = {v for v in records if v not in dead and not records[v].have_summary}
     end = time.monotonic() + timeout_s
-    again = time.monotonic() + STOP_AGAIN_S
-    while expect and time.monotonic() < end:
-        if signals is not None:
-            signals.check()
-        if time.monotonic() > again:  # a stop lost in transit (a vehicle resends its summary)
-            clock_tx.send(stop)
-            again = time.monotonic() + STOP_AGAIN_S
-        inbox.wait(0.05)
-        for item in inbox.drain():
-            got = take(item)
-            if got is None:
-                continue
-            channel, vid, head, arr = got
-            if channel == "truth" and head["type"] == "summary" and vid in expect:
-                if _load_summary(records[vid], head, arr):
-                    expect.discard(vid)
-                    if sizes is not None:
-                        sizes.append(len(item.payload))
+
+    def summary_in(vid, head, arr, item) -> bool:
+        if not _load_summary(records[vid], head, arr):
+            return False
+        if sizes is not None:
+            sizes.append(len(item.payload))
+        return True
+
+    stop = {"type": "stop", "history": canonical is None}
+    _gather(clock_tx, inbox, take, stop, "summary", expect, end, signals, summary_in)
     if canonical is not None:
         until = max(end, time.monotonic() + 2 * STOP_AGAIN_S)
         got = _fill_histories(clock_tx, inbox, take, records, canonical, until, signals)
@@ -1040,6 +1030,30 @@ def _collect(
             asked.extend(got)
     clock_tx.send({"type": "bye"})
     return any(v not in dead and not r.have_summary for v, r in records.items())
+
+
+def _gather(clock_tx, inbox, take, msg, kind, want, end, signals, took) -> None:
+    """Send ``msg`` (again every :data:`STOP_AGAIN_S`: it may be lost in transit) and take
+    the vehicles' ``kind`` messages on ``truth/<id>`` until ``end``, while ``want`` (vehicle
+    ids) is not empty; ``took(vid, head, arrays, item)`` says whether a message settles its
+    vehicle (which then leaves ``want``)."""
+    clock_tx.send(msg)
+    again = time.monotonic() + STOP_AGAIN_S
+    while want and time.monotonic() < end:
+        if signals is not None:
+            signals.check()
+        if time.monotonic() > again:
+            clock_tx.send(msg)
+            again = time.monotonic() + STOP_AGAIN_S
+        inbox.wait(0.05)
+        for item in inbox.drain():
+            got = take(item)
+            if got is None:
+                continue
+            channel, vid, head, arr = got
+            if channel == "truth" and head["type"] == kind and vid in want:
+                if took(vid, head, arr, item):
+                    want.discard(vid)
 
 
 def _fill_histories(clock_tx, inbox, take, records, canonical, end: float, signals) -> list[int]:
@@ -1061,23 +1075,14 @@ def _fill_histories(clock_tx, inbox, take, records, canonical, end: float, signa
         if span not in views or not records[vid].take_history(views[span]):
             want.add(vid)
     asked = sorted(want)
-    again = 0.0
-    while want and time.monotonic() < end:
-        if signals is not None:
-            signals.check()
-        if time.monotonic() > again:
-            clock_tx.send({"type": "history", "ids": sorted(want)})
-            again = time.monotonic() + STOP_AGAIN_S
-        inbox.wait(0.05)
-        for item in inbox.drain():
-            got = take(item)
-            if got is None:
-                continue
-            channel, vid, head, arr = got
-            if channel == "truth" and head["type"] == "history" and vid in want:
-                hist = arr.get("history")
-                if isinstance(hist, np.ndarray) and records[vid].take_history(np.array(hist)):
-                    want.discard(vid)
+    if want:
+
+        def history_in(vid, head, arr, item) -> bool:
+            hist = arr.get("history")
+            return isinstance(hist, np.ndarray) and records[vid].take_history(np.array(hist))
+
+        msg = {"type": "history", "ids": asked}
+        _gather(clock_tx, inbox, take, msg, "history", want, end, signals, history_in)
     for vid in want:
         records[vid].have_summary = False  # its history never came: not collected
     return asked
