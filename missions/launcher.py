@@ -494,6 +494,7 @@ def run_processes(
     wall = 0.0
     clock_tx = None
     collecting = False
+    ending = False
     try:
         listen = opts.listen
         tls = tls_from_env(listening=True) if (listen or "").startswith("tls/") else None
@@ -886,6 +887,7 @@ def run_processes(
         clock_stats.update(stats)
         # ---------------------------------------------------------------- summaries
         sizes: list[int] = []
+        ending = True  # every vehicle ran the whole mission
 
         def canon():
             have = [r for r in records.values() if r.have_summary]
@@ -911,7 +913,11 @@ def run_processes(
         interrupted = True
         wall = time.perf_counter() - t_start
         if collecting and clock_tx is not None:
-            _collect(clock_tx, truths, take, records, dead, INTERRUPT_COLLECT_S, None)
+            # a signal while the summaries of a finished run came in (without their
+            # histories): take the rest the same way, briefly; else each with its history
+            quick = {"history_s": INTERRUPT_COLLECT_S}
+            late = {"canonical": canon, **quick} if ending else quick
+            _collect(clock_tx, truths, take, records, dead, INTERRUPT_COLLECT_S, None, **late)
     finally:
         beat_stop.set()
         if beat_thread is not None:
@@ -931,6 +937,9 @@ def run_processes(
     for vid, K in lost_at.items():
         if vid not in scn.failures.get(K, []):
             scn.failures.setdefault(K, []).append(vid)
+    for r in records.values():
+        if r.have_summary and not r.replica.has_history:
+            r.have_summary = False  # its replica history never came: not collected
     ahead = []
     if interrupted:
         scn.n_ticks = k
@@ -1002,15 +1011,25 @@ def _load_summary(record: VehicleRecord, head: dict, arrays: dict) -> bool:
 
 
 def _collect(
-    clock_tx, inbox, take, records, dead, timeout_s, signals, sizes=None, canonical=None, asked=None
+    clock_tx,
+    inbox,
+    take,
+    records,
+    dead,
+    timeout_s,
+    signals,
+    sizes=None,
+    canonical=None,
+    asked=None,
+    history_s: float = 2 * STOP_AGAIN_S,
 ) -> bool:
     """Ask for the summaries (``stop``) and take them for ``timeout_s`` at most; then ``bye``.
     True if a live vehicle's summary is still missing.
 
     With ``canonical`` (a callable giving the run's canonical replica) the vehicles send their
     summaries without the replica history, and :func:`_fill_histories` takes it from the
-    canonical replica or asks the vehicle for it; without it (an interrupted run, cut back
-    to a tick afterwards) every summary carries its history."""
+    canonical replica or asks the vehicle for it (for ``history_s`` more at least); without it
+    (an interrupted run, cut back to a tick afterwards) every summary carries its history."""
     expect = {v for v in records if v not in dead and not records[v].have_summary}
     end = time.monotonic() + timeout_s
 
@@ -1024,7 +1043,7 @@ def _collect(
     stop = {"type": "stop", "history": canonical is None}
     _gather(clock_tx, inbox, take, stop, "summary", expect, end, signals, summary_in)
     if canonical is not None:
-        until = max(end, time.monotonic() + 2 * STOP_AGAIN_S)
+        until = max(end, time.monotonic() + history_s)
         got = _fill_histories(clock_tx, inbox, take, records, canonical, until, signals)
         if asked is not None:
             asked.extend(got)

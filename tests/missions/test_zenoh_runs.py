@@ -168,6 +168,42 @@ def test_a_replica_that_is_not_the_canonical_one_is_asked_for_its_history(tmp_pa
     assert strip(sc) == strip(ref)
 
 
+def test_ctrl_c_while_the_summaries_come_in_still_scores_every_vehicle(tmp_path, monkeypatch):
+    """A SIGINT to the launcher just as it starts collecting the summaries of a finished run
+    (they come without their replica histories): the rest is collected the same way, the
+    histories come from the canonical replica, and the interrupted run scores every vehicle
+    (nothing null, no traceback) with every process gone."""
+    import yaml
+
+    from refswarm.missions import launcher
+    from refswarm.missions.launcher import LaunchOptions, run_processes
+    from tests.missions.test_scale import ideal_team
+
+    gather = launcher._gather
+    calls = []
+
+    def ctrl_c_first(*args, **kwargs):
+        if not calls:
+            os.kill(os.getpid(), signal.SIGINT)  # the launcher's flag-only handler takes it
+        calls.append(args[4])  # the kind of message gathered
+        return gather(*args, **kwargs)
+
+    monkeypatch.setattr(launcher, "_gather", ctrl_c_first)
+    path = tmp_path / "four.yaml"
+    path.write_text(yaml.safe_dump(ideal_team(4, 2.0)))
+    before = signal.getsignal(signal.SIGINT)
+    try:
+        res, fig = run_processes(path, None, LaunchOptions(log_dir=tmp_path / "logs"))
+    finally:
+        signal.signal(signal.SIGINT, before)  # an interrupted run leaves its handlers
+    assert vehicle_processes(fig["run_id"]) == []
+    assert fig["interrupted"] and calls[:2] == ["summary", "summary"]
+    assert fig["uncollected"] == [] and fig["summaries_ahead"] == []
+    sc = score(res)[0]
+    assert sc["metrics"]["replicas_bit_identical"] is True
+    assert sc["metrics"]["vehicles"] == 4
+
+
 def _fault(victim: int, at_tick: int, sig: int):
     state = {}
 
