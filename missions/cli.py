@@ -769,6 +769,9 @@ def build_parser() -> argparse.ArgumentParser:
     veh.add_argument(  # fault injection (tests): an answer lost in transit
         "--drop-truth-of-batch", type=int, default=None, help=argparse.SUPPRESS
     )
+    veh.add_argument(  # fault injection (tests): the first history asked for lost in transit
+        "--drop-history-once", action="store_true", help=argparse.SUPPRESS
+    )
     add_vehicle_arguments(veh)
     veh.set_defaults(func=_cmd_vehicle)
     swp = sub.add_parser(

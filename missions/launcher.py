@@ -1052,17 +1052,18 @@ def _collect(
 
 
 def _gather(clock_tx, inbox, take, msg, kind, want, end, signals, took) -> None:
-    """Send ``msg`` (again every :data:`STOP_AGAIN_S`: it may be lost in transit) and take
+    """Send ``msg`` (a header, or a callable making it from what is still wanted; again every
+    :data:`STOP_AGAIN_S`: it may be lost in transit) and take
     the vehicles' ``kind`` messages on ``truth/<id>`` until ``end``, while ``want`` (vehicle
     ids) is not empty; ``took(vid, head, arrays, item)`` says whether a message settles its
     vehicle (which then leaves ``want``)."""
-    clock_tx.send(msg)
+    clock_tx.send(msg() if callable(msg) else msg)
     again = time.monotonic() + STOP_AGAIN_S
     while want and time.monotonic() < end:
         if signals is not None:
             signals.check()
         if time.monotonic() > again:
-            clock_tx.send(msg)
+            clock_tx.send(msg() if callable(msg) else msg)
             again = time.monotonic() + STOP_AGAIN_S
         inbox.wait(0.05)
         for item in inbox.drain():
@@ -1100,7 +1101,9 @@ def _fill_histories(clock_tx, inbox, take, records, canonical, end: float, signa
             hist = arr.get("history")
             return isinstance(hist, np.ndarray) and records[vid].take_history(np.array(hist))
 
-        msg = {"type": "history", "ids": asked}
+        def msg() -> dict:
+            return {"type": "history", "ids": sorted(want)}
+
         _gather(clock_tx, inbox, take, msg, "history", want, end, signals, history_in)
     for vid in want:
         records[vid].have_summary = False  # its history never came: not collected

@@ -423,7 +423,12 @@ def _run_vehicle(args) -> int:
             h["interrupted"] = interrupted
             truth_tx.send(h, arrays)
 
+        drop_history = [bool(getattr(args, "drop_history_once", False))]  # fault injection
+
         def send_history() -> None:  # asked for: not the canonical one (records.py)
+            if drop_history[0]:
+                drop_history[0] = False  # lost once, as a message in transit would be
+                return
             head = {"type": "history", "id": args.id, "k": v.replica.k}
             truth_tx.send(head, {"history": replica_history(v)})
 

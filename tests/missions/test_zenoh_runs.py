@@ -134,7 +134,8 @@ def test_a_replica_that_is_not_the_canonical_one_is_asked_for_its_history(tmp_pa
     canonical history where the digests agree; here the receivers apply the Master's
     late order at receipt (the stamp-free ablation), so replicas are not the canonical one,
     and the launcher asks exactly those vehicles for their histories (the ones that differ
-    in the in-process run): the score, the divergence included, is the in-process one."""
+    in the in-process run), again when the first answer is lost: the score, the divergence
+    included, is the in-process one."""
     import yaml
 
     from refswarm.missions.build import build
@@ -148,7 +149,10 @@ def test_a_replica_that_is_not_the_canonical_one_is_asked_for_its_history(tmp_pa
     mission["rules"][0]["lead_s"] = 0.02  # stamped 2 ticks ahead, it arrives 10 ticks after
     path = tmp_path / "four.yaml"
     path.write_text(yaml.safe_dump(mission))
-    res, fig = run_processes(path, None, LaunchOptions(log_dir=tmp_path / "logs"))
+    # and each vehicle's first answer is lost in transit (fault injection): asked again
+    lose = {v: ["--drop-history-once"] for v in (1, 2, 3, 4)}
+    opts = LaunchOptions(log_dir=tmp_path / "logs", extra_args=lose)
+    res, fig = run_processes(path, None, opts)
     assert vehicle_processes(fig["run_id"]) == []
     assert fig["vehicles_crashed"] == [] and fig["uncollected"] == []
     assert max(fig["clock"]["summary_bytes"]) < 8_000  # the history (38 kB) came apart
