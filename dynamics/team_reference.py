@@ -245,6 +245,16 @@ LIST_MIN_N = 24
 
 
 @kernel(inline=True)
+def _vdw_weight(inv: float, alpha: float, b: float, shift: float) -> float:  # pragma: no cover
+    """The weight of one pair's force (10.7), ``f = w (pos_i - pos_j)``, from ``inv = 1/d``:
+    ``(alpha d^-6 + b d^-12 - shift) / d``, ``shift`` the same at the cut-off radius (so the
+    force is continuous there)."""
+    inv2 = inv * inv
+    inv6 = inv2 * inv2 * inv2
+    return (inv6 * (alpha + b * inv6) - shift) * inv
+
+
+@kernel(inline=True)
 def _short_row(
     i, s0, m, direct, pos, vel, alpha, beta, b, shift, rc6, rcut2, c_damp, rd2, mask, plist, out
 ):  # pragma: no cover
@@ -277,13 +287,11 @@ def _short_row(
         inv = 1.0 / max(math.sqrt(d2), D_FLOOR)
         w = 0.0
         if d2 < rcut2:
-            inv2 = inv * inv
-            inv6 = inv2 * inv2 * inv2
             if shared:
-                w = (inv6 * (alpha + b * inv6) - shift) * inv
+                w = _vdw_weight(inv, alpha, b, shift)
             else:
                 bij = beta[i, j]
-                w = (inv6 * (alpha + bij * inv6) - (alpha * rc6 + bij * (rc6 * rc6))) * inv
+                w = _vdw_weight(inv, alpha, bij, alpha * rc6 + bij * (rc6 * rc6))
         if damp and d2 < rd2:
             s = (vel[i, 0] - vel[j, 0]) * dx + (vel[i, 1] - vel[j, 1]) * dy
             if three:
@@ -410,10 +418,7 @@ def _pair_forces(
                 ex = dx[q]
                 ey = dy[q]
                 d2 = ex * ex + ey * ey
-                iv = 1.0 / max(math.sqrt(d2), D_FLOOR)
-                inv2 = iv * iv
-                inv6 = inv2 * inv2 * inv2
-                f = (inv6 * (alpha + b * inv6) - shift) * iv
+                f = _vdw_weight(1.0 / max(math.sqrt(d2), D_FLOOR), alpha, b, shift)
                 w[q] = f if d2 < rcut2 else 0.0
         elif fast:
             for q in range(m):
@@ -422,10 +427,7 @@ def _pair_forces(
                 ex = dx[q]
                 ey = dy[q]
                 d2 = ex * ex + ey * ey
-                iv = 1.0 / max(math.sqrt(d2), D_FLOOR)
-                inv2 = iv * iv
-                inv6 = inv2 * inv2 * inv2
-                f = (inv6 * (alpha + b * inv6) - shift) * iv
+                f = _vdw_weight(1.0 / max(math.sqrt(d2), D_FLOOR), alpha, b, shift)
                 w[q] = f if (d2 < rcut2) & (mij[q] != 0.0) else 0.0
         else:
             for q in range(m):
@@ -463,10 +465,8 @@ def _pair_forces(
                 ez = dz[q]
                 d2 = ex * ex + ey * ey + ez * ez
                 iv = 1.0 / max(math.sqrt(d2), D_FLOOR)
-                inv2 = iv * iv
-                inv6 = inv2 * inv2 * inv2
                 bb = bij[q]
-                f = (inv6 * (alpha + bb * inv6) - (alpha * rc6 + bb * (rc6 * rc6))) * iv
+                f = _vdw_weight(iv, alpha, bb, alpha * rc6 + bb * (rc6 * rc6))
                 f = f if d2 < rcut2 else 0.0
                 sd = (dvx[q] * ex + dvy[q] * ey + dvz[q] * ez) * iv
                 u = 1.0 - d2 * ird2

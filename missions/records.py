@@ -57,12 +57,15 @@ def replica_history(v) -> np.ndarray:
     return rep.history(max(0, rep.k - rep.H), rep.k)
 
 
-def summary(v, endpoint=None, history: bool = True) -> tuple[dict, dict[str, np.ndarray]]:
+def summary(
+    v, endpoint=None, history: bool = True, hist: np.ndarray | None = None
+) -> tuple[dict, dict[str, np.ndarray]]:
     """JSON-able header and arrays describing vehicle ``v`` at the end of a run; the replica
-    history among the arrays only if ``history`` (its digest in the header always)."""
+    history (``hist`` if given: :func:`replica_history`) among the arrays only if
+    ``history``, its digest in the header always."""
     rep = v.replica
     k0 = max(0, rep.k - rep.H)
-    hist = replica_history(v)
+    hist = replica_history(v) if hist is None else hist
     counters = asdict(v.channel.counters)
     head = {
         "type": "summary",

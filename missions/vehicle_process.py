@@ -416,9 +416,18 @@ def _run_vehicle(args) -> int:
         if parent_gone():  # it died while this vehicle was starting
             stop.set()
 
+        ended: dict = {}  # the replica history once the vehicle stopped ticking
+
+        def final_history() -> np.ndarray:
+            # built once, not at every re-sent summary (up to 6 MB and its digest)
+            key = (id(v), v.replica.k)
+            if ended.get("key") != key:
+                ended.update(key=key, hist=replica_history(v))
+            return ended["hist"]
+
         def send_summary(interrupted: bool = False, history: bool = True) -> None:
             _close_bridge(bridge, args.id)  # before the launcher may end us
-            h, arrays = summary(v, ep, history=history)
+            h, arrays = summary(v, ep, history=history, hist=final_history())
             h["control"] = recv.report()
             h["interrupted"] = interrupted
             truth_tx.send(h, arrays)
@@ -430,7 +439,7 @@ def _run_vehicle(args) -> int:
                 drop_history[0] = False  # lost once, as a message in transit would be
                 return
             head = {"type": "history", "id": args.id, "k": v.replica.k}
-            truth_tx.send(head, {"history": replica_history(v)})
+            truth_tx.send(head, {"history": final_history()})
 
         while not stop.is_set():
             where.update(k=k, heard=heard, recv=recv)
