@@ -79,6 +79,7 @@ from refswarm.missions.build import Overrides, build
 from refswarm.missions.lifetime import BEAT_S, PARENT_ENV, death_signal_preexec, start_timeout
 from refswarm.missions.loader import load
 from refswarm.missions.records import VehicleRecord
+from refswarm.missions.reproduce.output import replacing
 from refswarm.missions.runner import Monitor, Recorder, RunResult, observe, record, tail_start
 from refswarm.missions.scoring import SUMMARY_METRICS, TRAFFIC_METRICS, canonical_replica
 from refswarm.missions.vehicle_process import KEY_ENV, team_key
@@ -657,8 +658,9 @@ def run_processes(
         observe(scn, mon, 0, tail_from, np.array([rows[v] for v in ids]))
         record(rec, 0, np.array([samples[v] for v in ids]), len(ids), d)
         if log_dir is not None:
-            (log_dir / "team.json").write_text(
-                json.dumps(
+            # whole or not at all: tests and tools read it as soon as it exists
+            with replacing(log_dir / "team.json") as fh:
+                json.dump(
                     {
                         "run_id": run_id,
                         "router": endpoint,
@@ -667,10 +669,10 @@ def run_processes(
                         "batch_ticks": L,
                         "zenoh_auth": bool(auth),
                     },
+                    fh,
                     indent=2,
                 )
-                + "\n"
-            )
+                fh.write("\n")
         if on_started is not None:
             on_started(team)
         # ---------------------------------------------------------------- clock
