@@ -304,10 +304,20 @@ def test_mavsdk_commands_vehicle_1_and_mavproxy_routes_all_four(runs, tmp_path):
     # team reference before: the first ones match telemetry.csv's ref columns
     targets = [m for m in mine if m.get_type() == "POSITION_TARGET_LOCAL_NED"]
     assert any(math.dist((m.x, m.y, m.z), GOAL) < 1e-3 for m in targets)
+    # while it flew the team reference: before its first change of mode (arming holds it,
+    # then offboard), announced by a STATUSTEXT sent before any target of the new mode
+    # (comms/mavlink/endpoint.py::service); under load MAVSDK's first setpoint can come
+    # more than one 10 Hz target after the arm, so the setpoint alone is not the limit
+    changes = [
+        m._timestamp
+        for m in mine
+        if m.get_type() == "STATUSTEXT" and m.text.startswith("Mode ") and m.text != "Mode MISSION"
+    ]
+    until = min([sps[0]._timestamp, *changes])
     matched = 0
     for m in targets:
         t = m.time_boot_ms / 1000.0
-        if sim.covers(t) and m._timestamp < sps[0]._timestamp:  # before any offboard setpoint
+        if sim.covers(t) and m._timestamp < until:
             matched += 1
             assert math.dist((m.x, m.y, m.z), sim.ned(t, "ref_")) < 0.02, t
     assert matched > 10
