@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument(
         "--lead-miss-per",
-        choices=("receiver", "decision"),
+        choices=("blind", "receiver", "decision"),
         default=None,
         help="override decision_making.lead_miss_per (docs/reliable-delivery.md)",
     )

@@ -95,8 +95,11 @@ class LatencyEstimator:
     window: int = 16
     miss: float = LEAD_MISS
     #: "receiver": the posterior mean's miss for one receiver (fewer bytes); "decision": the
-    #: posterior predictive over every receiver, early copies half a round trip apart
-    per: str = "receiver"
+    #: posterior predictive over every receiver, early copies half a round trip apart;
+    #: "blind": "receiver" where an ack can still inform a copy, "decision" for the copies
+    #: no ack can inform (:meth:`blind`)
+    per: str = "blind"
+    lead_max: int = 0  # ticks; 0: never blind by the link (only while latency is unknown)
     latency: deque = field(default_factory=deque)
     outcomes: deque = field(default_factory=deque)  # (lost, trials)
 
@@ -142,15 +145,31 @@ class LatencyEstimator:
         """Copies so that one receiver misses them all with probability <= ``miss`` at the
         posterior mean loss (``per="receiver"``), or so that the decision misses any of its
         ``receivers`` with probability <= ``miss`` under the posterior predictive
-        (``per="decision"``, union bound over the receivers)."""
-        if self.per == "receiver":
-            p = min(self.loss, 0.95)
-            return max(1, math.ceil(math.log(self.miss) / math.log(p) - 1e-9))
+        (``per="decision"``, union bound over the receivers); ``per="blind"``: the second
+        while the link is :meth:`blind`, else the first."""
+        if self.per == "receiver" or (self.per == "blind" and not self.blind):
+            return self.mean_copies()
+        return self.predictive_copies(receivers)
+
+    def mean_copies(self) -> int:
+        p = min(self.loss, 0.95)
+        return max(1, math.ceil(math.log(self.miss) / math.log(p) - 1e-9))
+
+    def predictive_copies(self, receivers: int = 1) -> int:
         target = self.miss / max(1, receivers)
         c = 1
         while c < MAX_COPIES and self.miss_all(c) > target:
             c += 1
         return c
+
+    @property
+    def blind(self) -> bool:
+        """No ack can come back in time to tell which receivers still need a copy: the
+        latency is unknown, or a round trip plus the last copy's way (3 D) does not fit in the
+        longest lead.  Every early copy then goes to every receiver unseen, so (``per="blind"``)
+        they are counted for the whole decision, under the predictive (docs/reliable-delivery.md)."""
+        d = self.one_way
+        return d is None or (self.lead_max > 0 and 3 * d + 1 > self.lead_max)
 
     def lead(self, copy_interval: int, lead_max: int, receivers: int = 1) -> int:
         """Lead (ticks) of a decision: one-way latency + (copies - 1) copy intervals, at most
@@ -158,7 +177,7 @@ class LatencyEstimator:
         d = self.one_way
         if d is None:
             return lead_max
-        gap = copy_interval if self.per == "receiver" else max(copy_interval, d + 1)
+        gap = copy_interval if self.per != "decision" else max(copy_interval, d + 1)
         return min(lead_max, d + (self.copies(receivers) - 1) * gap + 1)
 
 
@@ -173,6 +192,8 @@ class _Pending:
     deadline: int
     early: list[int]  # ticks of the early copies still to send
     acked: set[int] = field(default_factory=set)
+    #: ticks of early copies sent only if the link is still blind when they are due
+    blind_only: set[int] = field(default_factory=set)
     flagged: bool = False
 
 
@@ -207,7 +228,7 @@ class ReliableChannel:
         reack_s: float = 2.0,
         copy_interval_s: float = 0.5,
         lead_miss: float = LEAD_MISS,
-        lead_miss_per: str = "receiver",
+        lead_miss_per: str = "blind",
     ) -> None:
         self.ep = endpoint
         self.codec = codec
@@ -280,6 +301,7 @@ class ReliableChannel:
 
     def lead_ticks(self, lead_max: int) -> int:
         """The lead of an automatic-lead decision issued now (see :class:`LatencyEstimator`)."""
+        self.estimator.lead_max = lead_max
         return self.estimator.lead(self.copy_interval, lead_max, len(self.members))
 
     # ---------------------------------------------------------------- sending
@@ -302,7 +324,7 @@ class ReliableChannel:
                 self._park(vid, msg)
         self.ep.publish(data, tick)
         if waiting:
-            early = self._early_schedule(tick, due, waiting)
+            early, blind_only = self._early_schedule(tick, due, waiting)
             rto = self._rto()
             self._pending[(kind, msg.issuer, msg.seq)] = _Pending(
                 msg,
@@ -313,27 +335,51 @@ class ReliableChannel:
                 rto,
                 tick + self._give_up,
                 early,
+                blind_only=blind_only,
             )
         return data
 
-    def _early_schedule(self, tick: int, due: int | None, waiting: set[int]) -> list[int]:
+    def _early_schedule(
+        self, tick: int, due: int | None, waiting: set[int]
+    ) -> tuple[list[int], set[int]]:
         """Ticks of the early copies of a message due at ``due``: ``copies() - 1`` of them,
         evenly spread (at least ``copy_interval`` apart) over the window in which a copy can
-        still arrive by ``due`` (send tick + measured one-way latency <= due)."""
+        still arrive by ``due`` (send tick + measured one-way latency <= due); and the ticks of
+        those sent only if the link is still blind when they are due.
+
+        With ``per="blind"`` and no latency measured, the posterior mean's copies leave in the
+        first half of the lead (as ``"receiver"``) and the predictive's further ones in its
+        second third (a copy there still arrives by the stamp over a link up to a third of the
+        lead long), each only if the link is still blind when it is due: on a short link the
+        first acks are back by then, the latency is known, and those copies are not sent."""
         if due is None:
-            return []
-        d = self.estimator.one_way
+            return [], set()
+        est = self.estimator
+        d = est.one_way
         # latency not measured yet: assume it may take up to half the lead
         window = (due - tick) // 2 if d is None else due - d - tick
-        n = min(self.estimator.copies(len(waiting)) - 1, window // self.copy_interval)
+        if d is None and est.per == "blind":
+            lead = due - tick
+            first = self._spread(tick, window, est.mean_copies() - 1)
+            extra = est.predictive_copies(len(waiting)) - 1 - len(first)
+            rest = [t for t in self._spread(tick + lead // 3, lead // 3, extra) if t not in first]
+            return sorted(first + rest), set(rest)
+        sched = self._spread(tick, window, est.copies(len(waiting)) - 1)
+        if sched and d is not None and est.per == "decision":
+            # half a round trip apart where the window allows: copy j + 2 then leaves after the
+            # acks of copy j are back, addressed only to the vehicles that have not acknowledged
+            gap = min(max(self.copy_interval, d + 1), sched[0] - tick)
+            sched = [tick + gap * (j + 1) for j in range(len(sched))]
+        return sched, set()
+
+    def _spread(self, start: int, window: int, n: int) -> list[int]:
+        """``n`` ticks evenly spread over ``(start, start + window]``, at least
+        ``copy_interval`` apart (fewer if the window is short)."""
+        n = min(n, window // self.copy_interval)
         if n <= 0:
             return []
-        # half a round trip apart where the window allows: copy j + 2 then leaves after the
-        # acks of copy j are back, addressed only to the vehicles that have not acknowledged
         gap = window // n
-        if d is not None and self.estimator.per == "decision":
-            gap = min(max(self.copy_interval, d + 1), gap)
-        return [tick + gap * (j + 1) for j in range(n)]
+        return [start + gap * (j + 1) for j in range(n)]
 
     def send_copy(self, msg: Decision, tick: int, to: set[int]) -> None:
         """One copy of ``msg`` (any issuer's) addressed to ``to``: the answer to a log request."""
@@ -363,6 +409,16 @@ class ReliableChannel:
                 p.flagged = True
             if tick < p.next_tick:
                 continue
+            if p.early and tick >= p.early[0] and p.early[0] in p.blind_only:
+                if not self.estimator.blind:  # acks can inform the repair now: not needed
+                    p.early = [t for t in p.early if t not in p.blind_only]
+                    p.blind_only = set()
+                    p.next_tick = (
+                        p.early[0]
+                        if p.early
+                        else max(tick, p.copies[-1] + max(p.interval, self._rto()))
+                    )
+                    continue
             if p.early and tick >= p.early[0] and tick - p.copies[0] < self._rto():
                 # no ack can be back yet: every addressee still waits and none can be asked to
                 # ack again, so the copy need not name them (the message itself, 7 B less)

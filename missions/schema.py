@@ -313,12 +313,13 @@ class DecisionSpec(_M):
         description="'lead_s: auto' sends enough early copies that a receiver misses them all "
         "with at most this probability at the measured loss",
     )
-    lead_miss_per: Literal["receiver", "decision"] = Field(
-        "receiver",
+    lead_miss_per: Literal["blind", "receiver", "decision"] = Field(
+        "blind",
         description="'receiver': lead_miss for one receiver at the mean measured loss; "
         "'decision': for the whole decision (any receiver) under the loss's posterior "
-        "predictive, early copies half a round trip apart (more bytes, every vehicle on time; "
-        "docs/reliable-delivery.md)",
+        "predictive, early copies half a round trip apart (more bytes, every vehicle on time); "
+        "'blind': 'decision' for the copies no ack can inform (latency unknown, or 3 x latency "
+        "beyond lead_max_s), else 'receiver' (docs/reliable-delivery.md)",
     )
 
 

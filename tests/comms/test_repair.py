@@ -1,5 +1,7 @@
 """Aggregated acks, repair addressed to the non-acknowledging vehicles, the lead estimator."""
 
+import pytest
+
 from refswarm.comms.inproc import InProcTransport
 from refswarm.comms.link import Cut, LinkModel, LinkParameters, LinkState, LossModel, parse_loss
 from refswarm.comms.messages import Codec, Decision, Repair, run_key, run_tag
@@ -95,7 +97,7 @@ def test_copies_count_the_uncertainty_of_the_loss_and_every_receiver():
     missed all of them with probability 6.4 %, the decision missed one of them in 18 %
     (target-detection at 40 % / 2 s collided at seeds 7 and 24, its first decision sent before
     any ack).  The posterior predictive E[p^c] over the 3 receivers asks for 6."""
-    assert LatencyEstimator(miss=0.02).copies(3) == 3  # per receiver, at the prior's mean
+    assert LatencyEstimator(miss=0.02, per="receiver").copies(3) == 3  # at the prior's mean
     est = LatencyEstimator(miss=0.02, per="decision")
     assert abs(est.miss_all(3) - (1 / 5) * (2 / 6) * (3 / 7)) < 1e-12  # > 0.2^3 = 0.008
     assert est.copies(1) == 4 and est.copies(3) == 6
@@ -168,13 +170,57 @@ def test_early_copies_before_any_latency_is_measured_leave_in_the_first_half_of_
     deliver the last one in time)."""
     _, _, chans = _team(LinkParameters())
     ch = chans[0]
+    ch.estimator.per = "receiver"
     assert ch.estimator.one_way is None
     to = {2, 3, 4}
-    early = ch._early_schedule(1000, 1600, to)
-    assert len(early) == ch.estimator.copies(3) - 1 >= 2
+    early, blind_only = ch._early_schedule(1000, 1600, to)
+    assert len(early) == ch.estimator.copies(3) - 1 >= 2 and not blind_only
     assert all(1000 < k <= 1300 for k in early)
     ch.estimator.add_latency(200)  # once measured: the window is the stamp minus the latency
-    assert max(ch._early_schedule(1000, 1600, to)) <= 1400
+    assert max(ch._early_schedule(1000, 1600, to)[0]) <= 1400
+
+
+def test_the_blind_link_counts_its_copies_for_the_whole_decision():
+    """``lead_miss_per: blind`` (the default): copies no ack can inform are counted under the
+    posterior predictive over every receiver (6 for the prior and 3 receivers), the others at
+    the posterior mean (3).  Blind: no latency measured, or a round trip plus a last copy's
+    way (3 D) longer than the longest lead."""
+    est = LatencyEstimator(miss=0.02, lead_max=600)
+    assert est.per == "blind" and est.blind and est.copies(3) == 6
+    est.add_latency(100)  # a 1 s link: acks of the first copy are back after 2 s, in time
+    assert not est.blind and est.copies(3) == 3 and est.lead(50, 600, 3) == 100 + 2 * 50 + 1
+    est.add_latency(200)  # a 2 s link (the maximum of the samples): 3 D + 1 > 6 s
+    assert est.blind and est.copies(3) == 6 and est.lead(50, 600, 3) == 200 + 5 * 50 + 1
+    # no latency yet: the mean's 2 early copies in the first half of the 6 s lead, the
+    # predictive's 3 more in its second third, each only while the link is still blind
+    _, _, chans = _team(LinkParameters())
+    early, blind_only = chans[0]._early_schedule(1000, 1600, {2, 3, 4})
+    assert early == [1150, 1266, 1300, 1332, 1398] and blind_only == {1266, 1332, 1398}
+
+
+@pytest.mark.parametrize(("delay", "copies"), [(2.0, 6), (0.5, 1)])
+def test_copies_before_any_ack_go_on_only_while_no_ack_can_be_back(delay, copies):
+    """No latency measured, a decision stamped 6 s ahead to 3 receivers, no loss.  Over a 2 s
+    link no ack is back before the last copy that can arrive in time has left: all 6 copies
+    go, blind (the old count, 3, missed one of 3 receivers 18 % of the time at 40 % loss).
+    Over a 0.5 s link every ack is back after 1 s: the first copy is the only one."""
+    _, codec, chans = _team(LinkParameters(delay))
+    sent: list = []
+    orig = chans[0].ep.publish
+
+    def spy(data, tick):
+        sent.append((tick, codec.decode(data)))
+        orig(data, tick)
+
+    chans[0].ep.publish = spy
+    chans[0].estimator.lead_max = 600
+    dec = Decision(1, chans[0].next_seq(), 2, 600)
+    chans[0].send(dec, 0, due=600)
+    got = _run(chans, 600)
+    copies_of = [t for t, m in sent if m == dec or (isinstance(m, Repair) and m.inner == dec)]
+    assert len(copies_of) == copies, copies_of
+    assert all(t + delay / DT <= 600 for t in copies_of)  # each could arrive by the stamp
+    assert all(len(got[i]) == 1 for i in (2, 3, 4))
 
 
 def test_early_copies_leave_half_a_round_trip_apart_when_the_lead_allows():
@@ -184,9 +230,9 @@ def test_early_copies_leave_half_a_round_trip_apart_when_the_lead_allows():
     ch = chans[0]
     ch.estimator.per = "decision"
     ch.estimator.add_latency(100)
-    assert ch._early_schedule(0, 10_000, {2, 3, 4})[:2] == [101, 202]
+    assert ch._early_schedule(0, 10_000, {2, 3, 4})[0][:2] == [101, 202]
     # a lead too short for that: the copies share the window (at least copy_interval apart)
-    assert ch._early_schedule(0, 400, {2, 3, 4}) == [60, 120, 180, 240, 300]
+    assert ch._early_schedule(0, 400, {2, 3, 4})[0] == [60, 120, 180, 240, 300]
 
 
 def test_a_teammate_relays_an_ack_the_issuer_lost():

@@ -103,15 +103,19 @@ def test_time_based_bursts_do_not_swallow_the_repair():
     assert m["replica_divergence_max_m"] == 0 and m["collisions"] == 0
 
 
+@pytest.mark.parametrize("per", [None, "decision"])
 @pytest.mark.parametrize(("seed", "duration"), [(24, 14.0), (7, 25.0)])
-def test_first_decision_reaches_every_vehicle_on_time_at_40pct_loss_and_2s(seed, duration):
+def test_first_decision_reaches_every_vehicle_on_time_at_40pct_loss_and_2s(seed, duration, per):
     """The old lead asked for 3 copies (the loss prior's mean, 20 %, one receiver at 2 %): at
     seed 24 (investigate order at 3.7 s, before any round trip) vehicle 4 missed all three and
     held it 3 s late, two vehicles came within 0.19 m at 11.8 s while its replica disagreed;
     at seed 7 (order at 15.6 s, lead 3 s) vehicle 3 held it 8 s late (0.19 m at 24.3 s).  The
-    posterior predictive over the 3 receivers (``lead_miss_per: decision``) asks for 6."""
+    posterior predictive over the 3 receivers asks for 6: always (``lead_miss_per:
+    decision``), or for the copies no ack can inform (``blind``, the default: at seed 24 no
+    latency is measured yet, at seed 7 a 2 s round trip plus the last copy's way is more than
+    the 6 s ``lead_max_s``)."""
     sc, log = _run(
-        "target-detection", "decision", seed=seed, delay_s=2.0, loss="0.4", duration_s=duration
+        "target-detection", per, seed=seed, delay_s=2.0, loss="0.4", duration_s=duration
     )
     m = sc["metrics"]
     assert m["collisions"] == 0 and m["min_separation_m"] >= 0.5, m["min_separation_t_s"]
@@ -119,12 +123,23 @@ def test_first_decision_reaches_every_vehicle_on_time_at_40pct_loss_and_2s(seed,
     assert first["on_time"] == 3 and first["replayed"] == 0, first["applied"]
 
 
+@pytest.mark.parametrize("per", [None, "decision"])
 @pytest.mark.parametrize("seed", [401, 402])
-def test_auto_lead_on_time_at_40pct_loss_and_2s_at_further_seeds(seed):
-    sc, log = _run(
-        "target-detection", "decision", seed=seed, delay_s=2.0, loss="0.4", duration_s=30
-    )
+def test_auto_lead_on_time_at_40pct_loss_and_2s_at_further_seeds(seed, per):
+    sc, log = _run("target-detection", per, seed=seed, delay_s=2.0, loss="0.4", duration_s=30)
     m = sc["metrics"]
     assert m["collisions"] == 0 and m["min_separation_m"] >= 0.5
     assert m["decisions_applied_by_replay"] == 0 and m["replica_divergence_max_m"] == 0
     assert all(e["replayed"] == 0 for e in log["decisions"])
+
+
+@pytest.mark.parametrize("seed", [21, 28])
+def test_every_vehicle_on_time_at_50pct_loss_and_2s(seed):
+    """The issue's 40-50 % / 2 s row at two seeds where the old default (3 copies, the prior's
+    mean) collided: the investigate order reached one vehicle after its stamp.  With the
+    blind count (the default) every decision is held by every vehicle before its stamp."""
+    sc, log = _run("target-detection", seed=seed, delay_s=2.0, loss="0.5", duration_s=30)
+    m = sc["metrics"]
+    assert m["collisions"] == 0 and m["min_separation_m"] >= 0.5, m["min_separation_t_s"]
+    assert m["decisions_applied_by_replay"] == 0 and m["replica_divergence_max_m"] == 0
+    assert all(e["on_time"] == 3 for e in log["decisions"]), log["decisions"]
