@@ -7,7 +7,7 @@ Every run is lockstep and in process (same score as over Zenoh), so the table is
         --seeds 1-40 --impairments none,loss20-1s --jobs 2
 
 Impairments: ``none`` (the mission's own link), ``loss20-1s`` (20 % Bernoulli, 1 s delay),
-``loss50-1s``, ``loss40-2s``, ``loss50-5s``, ``ge-1s`` (Gilbert-Elliott in time: ge:0.05,0.9,2s,10s, 1 s).
+``loss50-1s``, ``loss40-2s``, ``loss50-2s``, ``loss50-5s``, ``ge-1s`` (Gilbert-Elliott in time: ge:0.05,0.9,2s,10s, 1 s).
 For each (mission, impairment) it prints the pass rate, the runs with a collision, the runs
 with a decision applied late (by replay) and the criteria that failed most often.
 """
@@ -29,6 +29,7 @@ IMPAIRMENTS = {
     "loss20-1s": {"delay_s": 1.0, "loss": "0.2"},
     "loss50-1s": {"delay_s": 1.0, "loss": "0.5"},
     "loss40-2s": {"delay_s": 2.0, "loss": "0.4"},
+    "loss50-2s": {"delay_s": 2.0, "loss": "0.5"},
     "ge-1s": {"delay_s": 1.0, "loss": "ge:0.05,0.9,2s,10s"},
     "loss50-5s": {"delay_s": 5.0, "loss": "0.5"},
 }

@@ -114,9 +114,7 @@ def test_first_decision_reaches_every_vehicle_on_time_at_40pct_loss_and_2s(seed,
     decision``), or for the copies no ack can inform (``blind``, the default: at seed 24 no
     latency is measured yet, at seed 7 a 2 s round trip plus the last copy's way is more than
     the 6 s ``lead_max_s``)."""
-    sc, log = _run(
-        "target-detection", per, seed=seed, delay_s=2.0, loss="0.4", duration_s=duration
-    )
+    sc, log = _run("target-detection", per, seed=seed, delay_s=2.0, loss="0.4", duration_s=duration)
     m = sc["metrics"]
     assert m["collisions"] == 0 and m["min_separation_m"] >= 0.5, m["min_separation_t_s"]
     first = log["decisions"][0]
