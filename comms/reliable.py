@@ -178,7 +178,12 @@ class LatencyEstimator:
         if d is None:
             return lead_max
         gap = copy_interval if self.per != "decision" else max(copy_interval, d + 1)
-        return min(lead_max, d + (self.copies(receivers) - 1) * gap + 1)
+        lead = d + (self.copies(receivers) - 1) * gap + 1
+        if self.per == "blind" and not self.blind:
+            # room for the last early copy after the first copy's acks are back (one round
+            # trip, 2 D + 2 ticks): it goes only to the receivers that have not acknowledged
+            lead = max(lead, 3 * d + 3)
+        return min(lead_max, lead)
 
 
 @dataclass

@@ -75,7 +75,7 @@ def test_ack_sets_aggregate_the_messages_of_one_tick():
 
 
 def test_estimator_lead_is_latency_plus_the_copies_the_loss_needs():
-    est = LatencyEstimator(miss=0.01)
+    est = LatencyEstimator(miss=0.01, per="receiver")
     assert est.lead(50, 600) == 600  # nothing measured yet: the mission's maximum
     for lat in (200, 210, 190):
         est.add_latency(lat)
@@ -188,7 +188,8 @@ def test_the_blind_link_counts_its_copies_for_the_whole_decision():
     est = LatencyEstimator(miss=0.02, lead_max=600)
     assert est.per == "blind" and est.blind and est.copies(3) == 6
     est.add_latency(100)  # a 1 s link: acks of the first copy are back after 2 s, in time
-    assert not est.blind and est.copies(3) == 3 and est.lead(50, 600, 3) == 100 + 2 * 50 + 1
+    # the mean's 3 copies, the lead long enough for the last one to follow the first acks
+    assert not est.blind and est.copies(3) == 3 and est.lead(50, 600, 3) == 3 * 100 + 3
     est.add_latency(200)  # a 2 s link (the maximum of the samples): 3 D + 1 > 6 s
     assert est.blind and est.copies(3) == 6 and est.lead(50, 600, 3) == 200 + 5 * 50 + 1
     # no latency yet: the mean's 2 early copies in the first half of the 6 s lead, the
@@ -196,6 +197,13 @@ def test_the_blind_link_counts_its_copies_for_the_whole_decision():
     _, _, chans = _team(LinkParameters())
     early, blind_only = chans[0]._early_schedule(1000, 1600, {2, 3, 4})
     assert early == [1150, 1266, 1300, 1332, 1398] and blind_only == {1266, 1332, 1398}
+    # 1 s measured: the last early copy leaves one round trip (2 D + 2) after the first, to
+    # the receivers that have not acknowledged by then (the old lead, 201, sent all 3 unseen)
+    chans[0].estimator.add_latency(100)
+    chans[0].estimator.lead_max = 600
+    lead = chans[0].lead_ticks(600)
+    assert lead == 303 and chans[0]._early_schedule(0, lead, {2, 3, 4}) == ([101, 202], set())
+    assert chans[0]._rto() == 202
 
 
 @pytest.mark.parametrize(("delay", "copies"), [(2.0, 6), (0.5, 1)])

@@ -62,12 +62,15 @@ def test_bandwidth_saving_at_least_100x_under_20pct_loss():
     assert m["bandwidth_saving"] >= 100, m["comm_bytes"]
 
 
-@pytest.mark.parametrize("seed", [2, 4, 12])
+@pytest.mark.parametrize("seed", [2, 4, 12, 7])
 def test_bandwidth_saving_100x_under_20pct_loss_at_seeds_that_fell_short(seed):
     """Seeds 2 and 4 saved 97.8x and 94.3x (626 and 649 B) while decisions, reports and
     repair copies sent the run id (4 B each) that the tag authenticates anyway; seed 12 saved
     95.0x (644 B) without cumulative acks: vehicle 4's acks of the investigate order were lost
-    and it was repaired to vehicle 4 for 20 s after vehicle 4 had acknowledged the regroup."""
+    and it was repaired to vehicle 4 for 20 s after vehicle 4 had acknowledged the regroup.
+    Seed 7 saved 94.0x (651 B) while all 3 early copies of a decision left before any ack
+    could be back: the last one now follows the first acks (lead 3 D + 3 ticks) and goes
+    only to the vehicles that have not acknowledged (485 B)."""
     sc, _ = _run("target-detection", seed=seed, delay_s=1.0, loss="0.2")
     m = sc["metrics"]
     assert m["decisions_undelivered"] == 0
@@ -101,6 +104,21 @@ def test_time_based_bursts_do_not_swallow_the_repair():
     m = sc["metrics"]
     assert m["decisions"] == 2 and m["decisions_undelivered"] == 0
     assert m["replica_divergence_max_m"] == 0 and m["collisions"] == 0
+
+
+@pytest.mark.parametrize(("seed", "on_time"), [(5, 3), (30, 2)])
+def test_time_based_bursts_do_not_bring_two_vehicles_together(seed, on_time):
+    """1 s delay, 2 s bursts: at seeds 5 and 30 the regroup's 2-3 early copies all left within
+    1 s, inside one burst (lead 2.01 and 1.51 s); vehicles replayed it 2 s late and two came
+    within 0.47 and 0.49 m.  The last early copy now leaves after the first acks are back
+    (2 s later), to the vehicles that have not acknowledged.  At seed 30 the burst toward
+    vehicle 3 outlasts that too: it still replays the regroup 2 s late (0.55 m apart)."""
+    sc, log = _run("target-detection", seed=seed, delay_s=1.0, loss="ge:0.05,0.9,2s,10s")
+    m = sc["metrics"]
+    assert m["collisions"] == 0 and m["min_separation_m"] >= 0.5, m["min_separation_t_s"]
+    assert m["decisions_undelivered"] == 0 and m["replica_divergence_max_m"] == 0
+    regroup = log["decisions"][1]
+    assert regroup["task"] == 3 and regroup["on_time"] == on_time, regroup["applied"]
 
 
 @pytest.mark.parametrize("per", [None, "decision"])
