@@ -8,6 +8,9 @@ acknowledged it yet, so the others neither act on it nor answer it
 * a decision stamped ahead of now (a lead, ``due``) gets *early copies* every
   ``copy_interval`` while a copy can still arrive by its stamp (send tick + the measured
   one-way latency <= stamp; in the first half of the lead while no latency is measured);
+  how many: for the whole decision where no ack can inform them (a *blind* link), for one
+  receiver at the mean loss where the last copy can follow the first acks
+  (:meth:`LatencyEstimator.blind`, ``lead_miss_per: blind``, the default);
 * after that (and for messages without a stamp ahead) a copy is due one retransmission
   timeout after the previous one, doubling up to ``max_interval``; the first timeout is the
   measured round trip (``2 x`` the one-way latency estimate + one tick), never less than
