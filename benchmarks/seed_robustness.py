@@ -9,7 +9,9 @@ Every run is lockstep and in process (same score as over Zenoh), so the table is
 Impairments: ``none`` (the mission's own link), ``loss20-1s`` (20 % Bernoulli, 1 s delay),
 ``loss50-1s``, ``loss40-2s``, ``loss50-2s``, ``loss50-5s``, ``ge-1s`` (Gilbert-Elliott in time: ge:0.05,0.9,2s,10s, 1 s).
 For each (mission, impairment) it prints the pass rate, the runs with a collision, the runs
-with a decision applied late (by replay) and the criteria that failed most often.
+with a decision applied late (by replay) and the criteria that failed most often.  A run that
+stops on a vehicle failure (``VehicleFailure``: a singular controller, a diverging plant) is a
+failed run, its reason in that column.
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ def _seeds(text: str) -> list[int]:
 
 def one(job: tuple[str, str, int, float | None, str | None]) -> tuple[str, str, int, dict]:
     name, imp, seed, duration, per = job
-    from refswarm.missions.build import Overrides, build
+    from refswarm.missions.build import Overrides, VehicleFailure, build
     from refswarm.missions.loader import load
     from refswarm.missions.runner import run
     from refswarm.missions.scoring import score
@@ -55,7 +57,20 @@ def one(job: tuple[str, str, int, float | None, str | None]) -> tuple[str, str, 
         dm = mission.decision_making.model_copy(update={"lead_miss_per": per})
         mission = mission.model_copy(update={"decision_making": dm})
     ov = Overrides(seed=seed, duration_s=duration, **IMPAIRMENTS[imp])
-    sc, _ = score(run(build(mission, lines, source, ov)))
+    try:
+        sc, _ = score(run(build(mission, lines, source, ov)))
+    except VehicleFailure as exc:  # the run ends there: a failed run, reason in the table
+        return (
+            name,
+            imp,
+            seed,
+            {
+                "passed": False,
+                "failed": [f"vehicle failure ({exc.reason.split(':')[0]})"],
+                "collision": False,
+                "late": False,
+            },
+        )
     m = sc["metrics"]
     return (
         name,

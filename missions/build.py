@@ -69,6 +69,11 @@ class VehicleFailure(RuntimeError):
         self.vehicle, self.tick, self.t_s, self.reason = vehicle, tick, t_s, reason
         self.announced = False
 
+    def __reduce__(self):
+        # rebuilt from its fields (a worker process's result: the default pickles only the
+        # message, and unpickling then failed, which hung a multiprocessing pool)
+        return (type(self), (self.vehicle, self.tick, self.t_s, self.reason))
+
     def announce(self) -> None:
         """Write the one-line report to stderr now (a vehicle process)."""
         import sys

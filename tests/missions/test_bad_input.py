@@ -621,6 +621,18 @@ def test_a_diverging_state_stops_the_run_with_the_vehicle_named(monkeypatch):
         run(scn)
     assert info.value.vehicle == 3 and info.value.reason.startswith("its state diverged")
     assert 0 < info.value.t_s < 0.2
+    # a failure crosses a process boundary whole (a sweep's or a benchmark's worker): it
+    # once unpickled without its fields, which killed a multiprocessing pool's result thread
+    import pickle
+
+    back = pickle.loads(pickle.dumps(info.value))
+    assert (back.vehicle, back.tick, back.t_s, back.reason, str(back)) == (
+        3,
+        info.value.tick,
+        info.value.t_s,
+        info.value.reason,
+        str(info.value),
+    )
 
 
 @pytest.mark.parametrize(
