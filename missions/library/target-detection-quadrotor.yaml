@@ -72,9 +72,14 @@ tasks:
     name: regroup
     actions:
       - {vehicles: payload, trajectory: "task:1", blend_s: 10, pair_beta_scale: 1.0, ramp_s: 2}
+# Decisions stamped ahead (lead_s: auto, docs/reliable-delivery.md), as in target-detection:
+# over seeds 1-40 (benchmarks/seed_robustness.py) the mission's own link still passes 40, and
+# with a lossy link every receiver no longer replays a decision stamped when it was issued:
+# 20 % loss / 1 s passes 36 instead of 24 (6 -> 0 collisions), 40 % / 2 s collides at 1
+# instead of 28 (it then fails only bandwidth_saving >= 100 and, at 10, the final offset).
 rules:
-  - {on: target_detected, task: 2, select: 2}
-  - {on: target_reached, task: 3}
+  - {on: target_detected, task: 2, select: 2, lead_s: auto}
+  - {on: target_reached, task: 3, lead_s: auto}
 link:
   delay_s: 0.5
 criteria:

@@ -159,3 +159,15 @@ def test_every_vehicle_on_time_at_50pct_loss_and_2s(seed):
     assert m["collisions"] == 0 and m["min_separation_m"] >= 0.5, m["min_separation_t_s"]
     assert m["decisions_applied_by_replay"] == 0 and m["replica_divergence_max_m"] == 0
     assert all(e["on_time"] == 3 for e in log["decisions"]), log["decisions"]
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_quadrotor_team_decisions_on_time_at_40pct_loss_and_2s(seed):
+    """target-detection-quadrotor stamped its decisions when it issued them: every receiver
+    replayed them, 2-10 s late, and at 28 of seeds 1-40 two quadrotors came closer than 0.5 m
+    (seeds 1 and 2 among them).  With ``lead_s: auto`` every vehicle holds them in time."""
+    sc, log = _run("target-detection-quadrotor", seed=seed, delay_s=2.0, loss="0.4", duration_s=30)
+    m = sc["metrics"]
+    assert m["collisions"] == 0 and m["min_separation_m"] >= 0.5, m["min_separation_t_s"]
+    assert m["decisions_applied_by_replay"] == 0 and m["replica_divergence_max_m"] == 0
+    assert all(e["replayed"] == 0 and e["lead_s"] > 2.0 for e in log["decisions"])
