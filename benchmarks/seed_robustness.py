@@ -9,7 +9,8 @@ Every run is lockstep and in process (same score as over Zenoh), so the table is
 Impairments: ``none`` (the mission's own link), ``loss20-1s`` (20 % Bernoulli, 1 s delay),
 ``loss50-1s``, ``loss40-2s``, ``loss50-2s``, ``loss50-5s``, ``ge-1s`` (Gilbert-Elliott in time: ge:0.05,0.9,2s,10s, 1 s).
 For each (mission, impairment) it prints the pass rate, the runs with a collision, the runs
-with a decision applied late (by replay) and the criteria that failed most often.  A run that
+with a decision applied late (by replay), the lowest and mean bandwidth saving (baseline
+broadcast bytes / bytes sent) and the criteria that failed most often.  A run that
 stops on a vehicle failure (``VehicleFailure``: a singular controller, a diverging plant) is a
 failed run, its reason in that column.
 """
@@ -69,6 +70,7 @@ def one(job: tuple[str, str, int, float | None, str | None]) -> tuple[str, str, 
                 "failed": [f"vehicle failure ({exc.reason.split(':')[0]})"],
                 "collision": False,
                 "late": False,
+                "saving": None,
             },
         )
     m = sc["metrics"]
@@ -81,6 +83,7 @@ def one(job: tuple[str, str, int, float | None, str | None]) -> tuple[str, str, 
             "failed": [k for k, c in sc["criteria"].items() if not c["passed"]],
             "collision": m["collisions"] > 0,
             "late": m["decisions_applied_by_replay"] > 0,
+            "saving": m["bandwidth_saving"],
         },
     )
 
@@ -117,15 +120,20 @@ def main(argv: list[str] | None = None) -> int:
             mark = "ok" if r["passed"] else "FAIL " + ",".join(r["failed"])
             print(f"  {name:34s} {imp:10s} seed {seed:3d}  {mark}", flush=True)
     print()
-    print(f"{'mission':34s} {'impairment':10s} {'pass':>9s} {'collide':>8s} {'late':>5s}  failing")
+    print(
+        f"{'mission':34s} {'impairment':10s} {'pass':>9s} {'collide':>8s} {'late':>5s} "
+        f"{'saving min':>10s} {'mean':>6s}  failing"
+    )
     for (name, imp), rs in results.items():
         n = len(rs)
         ok = sum(r["passed"] for r in rs)
         top = Counter(c for r in rs for c in r["failed"]).most_common(3)
+        saved = [r["saving"] for r in rs if r["saving"] is not None]
+        low, mean = (min(saved), sum(saved) / len(saved)) if saved else (float("nan"),) * 2
         print(
             f"{name:34s} {imp:10s} {ok:3d}/{n:<3d}{100 * ok / n:3.0f}% "
-            f"{sum(r['collision'] for r in rs):8d} {sum(r['late'] for r in rs):5d}  "
-            + ", ".join(f"{c} x{k}" for c, k in top)
+            f"{sum(r['collision'] for r in rs):8d} {sum(r['late'] for r in rs):5d} "
+            f"{low:9.1f}x {mean:5.1f}x  " + ", ".join(f"{c} x{k}" for c, k in top)
         )
     return 0
 

@@ -57,7 +57,7 @@ tasks:
   - number: 2
     name: investigate
     actions:
-      - {vehicles: payload, trajectory: payload, blend_s: 8, pair_beta_scale: 0.125, ramp_s: 8}
+      - {vehicles: payload, trajectory: payload, blend_s: 12, pair_beta_scale: 0.125, ramp_s: 12}
   - number: 3
     name: regroup
     actions:
@@ -66,9 +66,17 @@ tasks:
     name: lost
     actions:
       - {vehicles: payload, deactivate: true}
+# Decisions stamped ahead (lead_s: auto, docs/reliable-delivery.md): under a lossy link every
+# receiver replayed decisions stamped when they were issued (20 % loss / 1 s: 18 of seeds 1-40
+# passed, 11 collided; 40 % / 2 s: 17 runs stopped on a singular Theta_r).  The lead starts
+# the investigation later (up to 6 s after the report, the team further along its survey), and
+# an 8 s transit then asked more than 8 N gives (seed 5 at 1 s delay, no loss: 3.2 m lag,
+# tracking RMS 0.38 m), so the pair blends over 12 s (and closes its spacing over the same
+# 12 s).  Measured over seeds 1-40: own link 40, 20 % / 1 s 35 (1 collision), 40 % / 2 s 4
+# collisions, no run stopped (docs/reliable-delivery.md).
 rules:
-  - {on: target_detected, task: 2, select: 2}
-  - {on: target_reached, task: 3}
+  - {on: target_detected, task: 2, select: 2, lead_s: auto}
+  - {on: target_reached, task: 3, lead_s: auto}
   - {on: vehicle_lost, task: 4}
 link:
   delay_s: 0.5

@@ -171,3 +171,21 @@ def test_quadrotor_team_decisions_on_time_at_40pct_loss_and_2s(seed):
     assert m["collisions"] == 0 and m["min_separation_m"] >= 0.5, m["min_separation_t_s"]
     assert m["decisions_applied_by_replay"] == 0 and m["replica_divergence_max_m"] == 0
     assert all(e["replayed"] == 0 and e["lead_s"] > 2.0 for e in log["decisions"])
+
+
+@pytest.mark.parametrize(
+    ("seed", "delay", "loss"),
+    [(17, 1.0, "0.2"), (21, 1.0, "0.2"), (1, 2.0, "0.4"), (3, 2.0, "0.4")],
+)
+def test_pointmass_team_holds_up_under_loss(seed, delay, loss):
+    """target-detection-pointmass stamped its decisions when it issued them: at 20 % / 1 s
+    seeds 17 and 21 collided (every receiver replayed both decisions); at 40 % / 2 s seeds 1
+    and 3 stopped on a singular Theta_r (a returning investigator's compensator).  Stamped
+    ahead, with the pair's transit over 12 s (the lead starts it later), they keep 0.5 m and
+    track within the mission's 0.3 m."""
+    sc, log = _run("target-detection-pointmass", seed=seed, delay_s=delay, loss=loss)
+    m = sc["metrics"]
+    assert "failure" not in sc
+    assert m["collisions"] == 0 and m["min_separation_m"] >= 0.5, m["min_separation_t_s"]
+    assert m["tracking_rms_m"] <= 0.3 and m["saturation_violations"] == 0
+    assert m["decisions"] == 2 and m["decisions_applied_by_replay"] == 0
