@@ -61,7 +61,7 @@ tasks:
   - number: 3
     name: regroup
     actions:
-      - {vehicles: payload, trajectory: "task:1", blend_s: 10, pair_beta_scale: 1.0, ramp_s: 2}
+      - {vehicles: payload, trajectory: "task:1", blend_s: 14, pair_beta_scale: 1.0, ramp_s: 2}
   - number: 4
     name: lost
     actions:
@@ -72,8 +72,9 @@ tasks:
 # the investigation later (up to 6 s after the report, the team further along its survey), and
 # an 8 s transit then asked more than 8 N gives (seed 5 at 1 s delay, no loss: 3.2 m lag,
 # tracking RMS 0.38 m), so the pair blends over 12 s (and closes its spacing over the same
-# 12 s).  Measured over seeds 1-40: own link 40, 20 % / 1 s 35 (1 collision), 40 % / 2 s 4
-# collisions, no run stopped (docs/reliable-delivery.md).
+# 12 s), and returns over 14 s (a regroup that loss delays starts further from the team).
+# Measured over seeds 1-40: own link 40, 20 % / 1 s 36 (0 collisions; 4 save < 100x),
+# 40 % / 2 s 0 collisions, no run stopped (docs/reliable-delivery.md).
 rules:
   - {on: target_detected, task: 2, select: 2, lead_s: auto}
   - {on: target_reached, task: 3, lead_s: auto}

@@ -46,14 +46,21 @@ tasks:
   - number: 2
     name: investigate
     actions:
-      - {vehicles: payload, trajectory: payload, blend_s: 8, pair_beta_scale: 0.125, ramp_s: 8}
+      - {vehicles: payload, trajectory: payload, blend_s: 12, pair_beta_scale: 0.125, ramp_s: 12}
   - number: 3
     name: regroup
     actions:
-      - {vehicles: payload, trajectory: "task:1", blend_s: 10, pair_beta_scale: 1.0, ramp_s: 2}
+      - {vehicles: payload, trajectory: "task:1", blend_s: 14, pair_beta_scale: 1.0, ramp_s: 2}
+# Decisions stamped ahead (lead_s: auto, docs/reliable-delivery.md), with the point-mass
+# variant's 12 s transit and a 14 s return: stamped when issued, every receiver replayed them
+# under loss (20 % / 1 s: 17 of seeds 1-40 passed, 13 collided; 40 % / 2 s: 21 runs stopped
+# on a singular Theta_r), and with the lead alone a regroup that loss delayed sent the
+# investigators back from far behind the team in 10 s, which the observer-based loop did not
+# survive (Theta_r singular at 32 s, seed 1).  Measured over seeds 1-40: own link 39 (seed 8),
+# 20 % / 1 s 35 (0 collisions; 4 save < 100x), 40 % / 2 s 1 collision, no run stopped.
 rules:
-  - {on: target_detected, task: 2, select: 2}
-  - {on: target_reached, task: 3}
+  - {on: target_detected, task: 2, select: 2, lead_s: auto}
+  - {on: target_reached, task: 3, lead_s: auto}
 link:
   delay_s: 0.5
 criteria:

@@ -175,17 +175,34 @@ def test_quadrotor_team_decisions_on_time_at_40pct_loss_and_2s(seed):
 
 @pytest.mark.parametrize(
     ("seed", "delay", "loss"),
-    [(17, 1.0, "0.2"), (21, 1.0, "0.2"), (1, 2.0, "0.4"), (3, 2.0, "0.4")],
+    [(17, 1.0, "0.2"), (21, 1.0, "0.2"), (1, 2.0, "0.4"), (3, 2.0, "0.4"), (8, 2.0, "0.4")],
 )
 def test_pointmass_team_holds_up_under_loss(seed, delay, loss):
     """target-detection-pointmass stamped its decisions when it issued them: at 20 % / 1 s
     seeds 17 and 21 collided (every receiver replayed both decisions); at 40 % / 2 s seeds 1
     and 3 stopped on a singular Theta_r (a returning investigator's compensator).  Stamped
-    ahead, with the pair's transit over 12 s (the lead starts it later), they keep 0.5 m and
-    track within the mission's 0.3 m."""
+    ahead, with the pair's transit over 12 s (the lead starts it later) and its return over
+    14 s, they keep 0.5 m and track within the mission's 0.3 m (seed 8 at 40 % / 2 s still
+    collided with the 10 s return: a regroup delayed by loss starts far from the team)."""
     sc, log = _run("target-detection-pointmass", seed=seed, delay_s=delay, loss=loss)
     m = sc["metrics"]
     assert "failure" not in sc
     assert m["collisions"] == 0 and m["min_separation_m"] >= 0.5, m["min_separation_t_s"]
     assert m["tracking_rms_m"] <= 0.3 and m["saturation_violations"] == 0
     assert m["decisions"] == 2 and m["decisions_applied_by_replay"] == 0
+
+
+@pytest.mark.parametrize(
+    ("seed", "delay", "loss"), [(3, 1.0, "0.2"), (9, 1.0, "0.2"), (1, 2.0, "0.4"), (4, 2.0, "0.4")]
+)
+def test_position_only_team_holds_up_under_loss(seed, delay, loss):
+    """target-detection-position-only (an observer in every loop) at 20 % / 1 s: seeds 3 and
+    9 collided (decisions stamped when issued, replayed by every receiver); at 40 % / 2 s
+    seeds 1 and 4 stopped on a singular Theta_r, and with the lead alone they still did: a
+    regroup that loss had delayed sent the investigators back from far behind the team in
+    10 s.  With the lead, the 12 s transit and the 14 s return the runs complete, apart."""
+    sc, log = _run("target-detection-position-only", seed=seed, delay_s=delay, loss=loss)
+    m = sc["metrics"]
+    assert m["collisions"] == 0 and m["min_separation_m"] >= 0.5, m["min_separation_t_s"]
+    assert m["saturation_violations"] == 0 and m["decisions"] == 2
+    assert m["decisions_applied_by_replay"] == 0 and m["replica_divergence_max_m"] == 0
