@@ -48,10 +48,15 @@ tasks:
   - number: 3
     name: regroup
     actions:
-      - {vehicles: payload, trajectory: "task:1", blend_s: 50, pair_beta_scale: 1.0, ramp_s: 10}
+      - {vehicles: payload, trajectory: "task:1", blend_s: 70, pair_beta_scale: 1.0, ramp_s: 10}
+# Decisions stamped ahead (lead_s: auto, docs/reliable-delivery.md): stamped when issued,
+# every receiver replayed them under loss, and at 40 % loss / 2 s delay 8 of seeds 1-40
+# collided.  With the lead, a regroup that loss delays starts far behind the team, and a 50 s
+# return left the investigators 2.7 m behind their references (tracking RMS 0.38 m, seed 2);
+# they return over 70 s.  Measured over seeds 1-40: own link, 20 % / 1 s and 40 % / 2 s all 40.
 rules:
-  - {on: target_detected, task: 2, select: 2}
-  - {on: target_reached, task: 3}
+  - {on: target_detected, task: 2, select: 2, lead_s: auto}
+  - {on: target_reached, task: 3, lead_s: auto}
 link:
   delay_s: 0.5
 criteria:

@@ -206,3 +206,15 @@ def test_position_only_team_holds_up_under_loss(seed, delay, loss):
     assert m["collisions"] == 0 and m["min_separation_m"] >= 0.5, m["min_separation_t_s"]
     assert m["saturation_violations"] == 0 and m["decisions"] == 2
     assert m["decisions_applied_by_replay"] == 0 and m["replica_divergence_max_m"] == 0
+
+
+@pytest.mark.parametrize("seed", [8, 13])
+def test_auv_team_keeps_apart_at_40pct_loss_and_2s(seed):
+    """auv-target-detection (SQUID-2 AUVs) stamped its decisions when it issued them: at 40 %
+    loss / 2 s every receiver replayed them and at 8 of seeds 1-40 two AUVs came closer than
+    0.5 m (seeds 8 and 13 among them).  Stamped ahead, returning over 70 s."""
+    sc, log = _run("auv-target-detection", seed=seed, delay_s=2.0, loss="0.4")
+    m = sc["metrics"]
+    assert m["collisions"] == 0 and m["min_separation_m"] >= 0.5, m["min_separation_t_s"]
+    assert m["tracking_rms_m"] <= 0.3 and m["decisions"] == 2
+    assert m["decisions_applied_by_replay"] == 0 and m["replica_divergence_max_m"] == 0
