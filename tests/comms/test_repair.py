@@ -212,20 +212,13 @@ def test_copies_before_any_ack_go_on_only_while_no_ack_can_be_back(delay, copies
     link no ack is back before the last copy that can arrive in time has left: all 6 copies
     go, blind (the old count, 3, missed one of 3 receivers 18 % of the time at 40 % loss).
     Over a 0.5 s link every ack is back after 1 s: the first copy is the only one."""
-    _, codec, chans = _team(LinkParameters(delay))
-    sent: list = []
-    orig = chans[0].ep.publish
-
-    def spy(data, tick):
-        sent.append((tick, codec.decode(data)))
-        orig(data, tick)
-
-    chans[0].ep.publish = spy
+    bus, codec, chans = _team(LinkParameters(delay))
+    sent = _spy(bus, codec)
     chans[0].estimator.lead_max = 600
     dec = Decision(1, chans[0].next_seq(), 2, 600)
     chans[0].send(dec, 0, due=600)
     got = _run(chans, 600)
-    copies_of = [t for t, m in sent if m == dec or (isinstance(m, Repair) and m.inner == dec)]
+    copies_of = [t for t, src, m in sent if m == dec or (isinstance(m, Repair) and m.inner == dec)]
     assert len(copies_of) == copies, copies_of
     assert all(t + delay / DT <= 600 for t in copies_of)  # each could arrive by the stamp
     assert all(len(got[i]) == 1 for i in (2, 3, 4))
