@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import typing
 from collections import Counter
 from multiprocessing import Pool
 from pathlib import Path
@@ -89,6 +90,8 @@ def one(job: tuple[str, str, int, float | None, str | None]) -> tuple[str, str, 
 
 
 def main(argv: list[str] | None = None) -> int:
+    from refswarm.missions.schema import DecisionSpec
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--missions", default=",".join(sorted(p.stem for p in LIB.glob("*.yaml"))))
     ap.add_argument("--seeds", default="1-40")
@@ -97,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument(
         "--lead-miss-per",
-        choices=("blind", "receiver", "decision"),
+        choices=typing.get_args(DecisionSpec.model_fields["lead_miss_per"].annotation),
         default=None,
         help="override decision_making.lead_miss_per (docs/reliable-delivery.md)",
     )
